@@ -1,0 +1,71 @@
+"""The `abm` console script: `abm <verb> [hydra overrides]`, each verb a Hydra app.
+
+Config-group choices (e.g. `controller=foo`) are checked here first so an unknown preset gets a
+one-line error instead of Hydra's multi-line report.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from pathlib import Path
+
+VERBS = {
+    "run": "abm.commands.run",
+    "bench": "abm.commands.bench",
+    "evaluate": "abm.commands.evaluate",
+    "optimize": "abm.commands.optimize",
+    "replay": "abm.commands.replay",
+}
+
+USAGE = "usage: abm {" + ",".join(VERBS) + "} [key=value ...] [-m for a multirun sweep]"
+
+
+def conf_dir() -> Path:
+    return Path(__file__).resolve().parent.parent / "conf"
+
+
+def group_options(group: str) -> list[str]:
+    folder = conf_dir() / group
+    return sorted(p.stem for p in folder.glob("*.yaml"))
+
+
+def check_group_choices(args: list[str]) -> str | None:
+    """Return a one-line error for an unknown preset of a known config group, else None."""
+    for arg in args:
+        if arg.startswith("-") or "=" not in arg:
+            continue
+        key, value = arg.split("=", 1)
+        key = key.lstrip("+~")
+        if "/" in key or "." in key or key.startswith("hydra"):
+            continue
+        if not (conf_dir() / key).is_dir():
+            continue
+        options = group_options(key)
+        for choice in value.split(","):
+            if choice and choice not in options:
+                return f"{key}={choice!r} is not a preset: one of {options}"
+    return None
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = list(sys.argv if argv is None else argv)
+    if len(argv) < 2 or argv[1] not in VERBS:
+        got = argv[1] if len(argv) > 1 else ""
+        if got in ("-h", "--help"):
+            print(USAGE)
+            return
+        print(f"abm: verb {got!r} is unknown: one of {list(VERBS)}\n{USAGE}", file=sys.stderr)
+        sys.exit(2)
+    verb = argv[1]
+    err = check_group_choices(argv[2:])
+    if err:
+        print(f"abm {verb}: error: {err}", file=sys.stderr)
+        sys.exit(2)
+    sys.argv = [f"abm {verb}"] + argv[2:]
+    module = importlib.import_module(VERBS[verb])
+    module.main()
+
+
+if __name__ == "__main__":
+    main()

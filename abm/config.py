@@ -1,0 +1,128 @@
+"""Typed configuration schemas (plain dataclasses) for every config group.
+
+These are the only config objects in the package. The CLI registers them with Hydra's
+ConfigStore (see `abm.hydra_conf`); the engine never sees them: `abm.scenario` turns them into
+arrays. Defaults are the SPEC's `chiu2023` values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+# Search-space constants of the paper (SPEC 8), derived from speed, tile and arena size.
+SPEED_MPS = 0.0276816
+DT_S = 0.008
+T_S_STEPS = (0.0625 / SPEED_MPS) / DT_S  # 282.23 steps to cross one tile
+T_A_STEPS = (1.0 / SPEED_MPS) / DT_S  # 4515.6 steps to cross the arena
+
+
+@dataclass
+class ArenaConfig:
+    size_m: float = 1.0
+    tiles: int = 16
+    fill_ratio: float = 0.52
+    pattern: str = "random"
+    margin_m: float = 0.05  # initial centres are drawn on [margin, size - margin]^2
+    colour_flip_prob: float = 0.0  # optional colour-sensor noise
+
+
+@dataclass
+class RobotConfig:
+    n: int = 4
+    radius_m: float = 0.015
+    speed_mps: float = SPEED_MPS
+    track_m: float = 0.027
+    sensor_range_mm: float = 150.0
+    sensor_noise_mm: float = 2.0
+    heading: str = "cardinal"  # cardinal (0/90/180/270 deg, chiu2023) | uniform
+    max_placement_draws: int = 10_000
+
+
+@dataclass
+class ControllerConfig:
+    name: str = "empirical"
+    tau: int = 282
+    s: int = 564
+    d_mm: float = 50.0
+    h: int = 0
+    alpha0: float = 0.0
+    beta0: float = 0.0
+    p_c: float = 0.95
+    theta: float = 0.5
+    feedback: bool = False
+    turn_steps_max: int = 50
+    pause_steps: int = 5
+
+
+@dataclass
+class CommsConfig:
+    latency_steps: int = 1
+    range_m: Optional[float] = None  # None: unlimited
+    drop_prob: float = 0.0
+
+
+@dataclass
+class SimConfig:
+    dt_s: float = DT_S
+    duration_s: float = 3600.0
+    decisions_capacity: int = 256  # per robot; doubled automatically on overflow
+    threads: Optional[int] = None  # numba threads for a batch; None: all cores
+    batch_size: int = 64  # runs per batched engine call
+
+
+@dataclass
+class FitnessConfig:
+    penalty_s: Optional[float] = None  # None: penalty_base_s + penalty_per_robot_s * n
+    penalty_base_s: float = 3600.0
+    penalty_per_robot_s: float = 100.0
+    gamma: float = 1.1
+
+
+@dataclass
+class StoreConfig:
+    root: str = "outputs/store"
+
+
+@dataclass
+class RecordConfig:
+    series_every_s: Optional[float] = None
+    rrd: bool = False
+    rrd_dir: str = "outputs/rrd"
+    rrd_every_steps: int = 25  # default decimation of replays (0.2 s)
+    rrd_max_runs: int = 8
+
+
+@dataclass
+class RunConfig:
+    """`abm run`: n_seeds runs of one config."""
+
+    seed: int = 0
+    n_seeds: int = 10
+    campaign: str = "default"
+    arena: ArenaConfig = field(default_factory=ArenaConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    comms: CommsConfig = field(default_factory=CommsConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    fitness: FitnessConfig = field(default_factory=FitnessConfig)
+    store: StoreConfig = field(default_factory=StoreConfig)
+    record: RecordConfig = field(default_factory=RecordConfig)
+    progress: bool = True
+
+
+@dataclass
+class BenchConfig:
+    """`abm bench`: the canonical scenario timed single-threaded, batched and in pure Python."""
+
+    presets: list[str] = field(default_factory=lambda: ["empirical", "optimized_u_minus"])
+    n_runs: int = 8
+    duration_s: float = 3600.0
+    reference_duration_s: float = 20.0
+    out_dir: str = "outputs/bench"
+    arena: ArenaConfig = field(default_factory=ArenaConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    comms: CommsConfig = field(default_factory=CommsConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    fitness: FitnessConfig = field(default_factory=FitnessConfig)
+    extra: dict[str, Any] = field(default_factory=dict)

@@ -1,0 +1,48 @@
+"""Hydra at the edge: registers the dataclass schemas of `abm.config` with the ConfigStore.
+
+YAML presets in `conf/<group>/` start with `defaults: [<group>_schema, _self_]` so every preset
+is type-checked against its schema. Only CLI modules import this.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hydra.core.config_store import ConfigStore
+
+from abm import config as C
+
+CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")
+
+GROUP_SCHEMAS = {
+    "arena": C.ArenaConfig,
+    "robot": C.RobotConfig,
+    "controller": C.ControllerConfig,
+    "comms": C.CommsConfig,
+    "sim": C.SimConfig,
+    "fitness": C.FitnessConfig,
+    "store": C.StoreConfig,
+    "record": C.RecordConfig,
+}
+
+_registered = False
+
+
+def register() -> None:
+    """Idempotent: store one `<group>_schema` per group plus the primary schemas."""
+    global _registered
+    if _registered:
+        return
+    cs = ConfigStore.instance()
+    for group, schema in GROUP_SCHEMAS.items():
+        cs.store(name=f"{group}_schema", group=group, node=schema)
+    cs.store(name="run_schema", node=C.RunConfig)
+    cs.store(name="bench_schema", node=C.BenchConfig)
+    _registered = True
+
+
+def to_object(cfg):
+    """Composed DictConfig -> real dataclasses (OmegaConf.to_object)."""
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_object(cfg)

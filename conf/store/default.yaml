@@ -1,0 +1,5 @@
+defaults:
+  - store_schema
+  - _self_
+
+root: outputs/store
