@@ -1,0 +1,320 @@
+"""Evaluation statistics over the results store (SPEC 9): one row per cell (group x fill ratio).
+
+Everything here reads the store through `abm.store.scan` (polars lazy queries) and nothing else,
+so the CLI (`abm evaluate`) and the notebook compute the same numbers. A group label is
+"<feedback>/<controller>", e.g. "u-/optimized_u_minus"; within one feedback mode and fill ratio,
+every group other than "<feedback>/empirical" is compared against that empirical baseline.
+Bootstrap intervals use an explicit numpy Generator seeded from (seed, cell), so a summary is a
+pure function of the store's rows and the seed.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import uuid
+import warnings
+import zlib
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+from scipy.stats import mannwhitneyu
+
+from abm import store
+from abm.config import DT_S, ArenaConfig, FitnessConfig
+
+CELL = ["group", "fill_ratio"]
+BASELINE = "empirical"
+
+# Columns of the printed / markdown table: (summary column, header, format).
+TABLE_COLUMNS = [
+    ("group", "group", "{}"),
+    ("fill_ratio", "f", "{:.2f}"),
+    ("n_runs", "runs", "{:d}"),
+    ("median_fitness", "median fitness (s)", "{:.1f}"),
+    ("mean_fitness", "mean fitness (s) [95% CI]", None),
+    ("median_reduction_pct", "median reduction % [95% CI]", None),
+    ("p_mannwhitney", "Mann-Whitney p", "{:.3g}"),
+    ("accuracy", "accuracy", "{:.3f}"),
+    ("all_first_correct_share", "all first right", "{:.2f}"),
+    ("first_decision_s_median", "first decision (s, median)", "{:.1f}"),
+    ("n_flips_mean", "flips/run", "{:.2f}"),
+    ("ca_time_s_mean", "CA time (s/robot)", "{:.1f}"),
+]
+
+
+def split_group(label: str) -> tuple[str, str]:
+    """'u-/empirical' -> ('u-', 'empirical')."""
+    feedback, _, controller = label.partition("/")
+    return feedback, controller
+
+
+def penalty_s(fitness: FitnessConfig, n_robots: int) -> float:
+    """The wrong-decision penalty P of SPEC 6 (3600 + 100 n in chiu2023)."""
+    if fitness.penalty_s is not None:
+        return float(fitness.penalty_s)
+    return float(fitness.penalty_base_s + fitness.penalty_per_robot_s * n_robots)
+
+
+def worst_fitness(root, campaign: str, fitness: FitnessConfig | None = None) -> float:
+    """Worst possible run fitness, n_robots x P, with n_robots read from the store."""
+    n = runs(root, campaign).select(pl.col("n_robots").max()).collect().item()
+    if n is None:
+        n = 4
+    return int(n) * penalty_s(fitness or FitnessConfig(), int(n))
+
+
+def n_tiles_default() -> int:
+    cfg = ArenaConfig()
+    return cfg.tiles * cfg.tiles
+
+
+def _filter_ids(lf: pl.LazyFrame, run_ids) -> pl.LazyFrame:
+    if run_ids is None:
+        return lf
+    return lf.filter(pl.col("run_id").is_in(sorted(run_ids)))
+
+
+def runs(root, campaign: str, run_ids=None) -> pl.LazyFrame:
+    """The campaign's `runs` rows (optionally only `run_ids`)."""
+    return _filter_ids(store.scan(root, "runs", campaign), run_ids)
+
+
+def _sort_key(group: str) -> tuple:
+    feedback, controller = split_group(group)
+    return ({"u-": 0, "u+": 1}.get(feedback, 2), feedback, controller != BASELINE, controller)
+
+
+def sort_cells(df: pl.DataFrame) -> pl.DataFrame:
+    """Rows in the paper's order: fill ratio, then u- before u+, empirical before optimized."""
+    if df.height == 0:
+        return df
+    groups = sorted(df["group"].unique().to_list(), key=_sort_key)
+    rank = pl.DataFrame({"group": groups, "_rank": list(range(len(groups)))})
+    return df.join(rank, on="group").sort(["fill_ratio", "_rank"]).drop("_rank")
+
+
+def cell_statistics(root, campaign: str, *, dt_s: float = DT_S, run_ids=None) -> pl.DataFrame:
+    """Per cell: counts, median / mean fitness, accuracy, first-decision and CA statistics."""
+    lf_runs = runs(root, campaign, run_ids)
+    per_run = lf_runs.group_by(CELL).agg(
+        n_runs=pl.len(),
+        median_fitness=pl.col("fitness").median(),
+        mean_fitness=pl.col("fitness").mean(),
+        sd_fitness=pl.col("fitness").std(ddof=1),
+        accuracy=pl.col("robots_correct").sum() / pl.col("n_robots").sum(),
+        all_first_correct_share=pl.col("all_first_correct").cast(pl.Float64).mean(),
+        n_flips_mean=pl.col("n_flips").cast(pl.Float64).mean(),
+        duration_s=pl.col("duration_s").max(),
+        n_configs=pl.struct("tau", "s", "d_mm", "h", "feedback", "duration_s", "n_robots").n_unique(),
+    )
+    robots = _filter_ids(store.scan(root, "robots", campaign), run_ids).join(
+        lf_runs.select("run_id", *CELL), on="run_id", how="inner"
+    )
+    decided = (pl.col("first_decision") >= 0) & pl.col("first_decision_s").is_not_null() & pl.col(
+        "first_decision_s"
+    ).is_not_nan()
+    per_robot = robots.group_by(CELL).agg(
+        n_robot_rows=pl.len(),
+        decided_share=decided.cast(pl.Float64).mean(),
+        first_decision_s_median=pl.col("first_decision_s").filter(decided).median(),
+        first_decision_s_mean=pl.col("first_decision_s").filter(decided).mean(),
+        ca_time_s_mean=(pl.col("ca_steps").cast(pl.Float64) * dt_s).mean(),
+        ca_longest_s_max=(pl.col("ca_longest_steps").cast(pl.Float64) * dt_s).max(),
+    )
+    out = per_run.join(per_robot, on=CELL, how="left").collect()
+    mixed = out.filter(pl.col("n_configs") > 1)
+    if mixed.height:
+        warnings.warn(
+            f"campaign {campaign!r}: cells {mixed.select(CELL).rows()} mix runs of different configs "
+            "(controller parameters, duration or swarm size); use one campaign per grid",
+            stacklevel=2,
+        )
+    return sort_cells(out.drop("n_configs"))
+
+
+def _cell_rng(seed: int, group: str, fill_ratio: float, what: str) -> np.random.Generator:
+    # Seeded by the cell's identity, not its position, so adding a cell changes no other interval.
+    key = zlib.crc32(f"{group}|{fill_ratio!r}|{what}".encode())
+    return np.random.default_rng([int(seed), key])
+
+
+def bootstrap_mean_ci(x: np.ndarray, rng: np.random.Generator, n_boot: int, level: float) -> tuple[float, float]:
+    if len(x) == 0:
+        return (math.nan, math.nan)
+    means = rng.choice(x, size=(n_boot, len(x)), replace=True).mean(axis=1)
+    q = (1 - level) / 2
+    lo, hi = np.quantile(means, [q, 1 - q])
+    return float(lo), float(hi)
+
+
+def median_reduction_pct(optimized: np.ndarray, empirical: np.ndarray) -> float:
+    """% reduction of the median: 100 (1 - median(optimized) / median(empirical))."""
+    m_emp = float(np.median(empirical))
+    if m_emp == 0:
+        return math.nan
+    return 100.0 * (1.0 - float(np.median(optimized)) / m_emp)
+
+
+def bootstrap_reduction_ci(
+    optimized: np.ndarray, empirical: np.ndarray, rng: np.random.Generator, n_boot: int, level: float
+) -> tuple[float, float]:
+    """Percentile interval of the median reduction, resampling both groups independently."""
+    if len(optimized) == 0 or len(empirical) == 0:
+        return (math.nan, math.nan)
+    m_opt = np.median(rng.choice(optimized, size=(n_boot, len(optimized)), replace=True), axis=1)
+    m_emp = np.median(rng.choice(empirical, size=(n_boot, len(empirical)), replace=True), axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        red = 100.0 * (1.0 - m_opt / m_emp)
+    red = red[np.isfinite(red)]
+    if len(red) == 0:
+        return (math.nan, math.nan)
+    q = (1 - level) / 2
+    lo, hi = np.quantile(red, [q, 1 - q])
+    return float(lo), float(hi)
+
+
+def fitness_by_cell(root, campaign: str, run_ids=None) -> dict[tuple[str, float], np.ndarray]:
+    """{(group, fill_ratio): run fitness values sorted by seed}."""
+    df = runs(root, campaign, run_ids).select(*CELL, "seed", "fitness").sort([*CELL, "seed"]).collect()
+    return {
+        (k[0], k[1]): part["fitness"].to_numpy()
+        for k, part in df.partition_by(CELL, as_dict=True, maintain_order=True).items()
+    }
+
+
+def summarize(
+    root,
+    campaign: str,
+    *,
+    dt_s: float = DT_S,
+    n_boot: int = 2000,
+    seed: int = 0,
+    level: float = 0.95,
+    run_ids=None,
+) -> pl.DataFrame:
+    """The evaluation table: one row per cell, optimized groups compared to their baseline."""
+    stats = cell_statistics(root, campaign, dt_s=dt_s, run_ids=run_ids)
+    values = fitness_by_cell(root, campaign, run_ids)
+    extra = {k: [] for k in (
+        "feedback", "controller", "baseline", "mean_ci_lo", "mean_ci_hi", "median_reduction_pct",
+        "reduction_ci_lo", "reduction_ci_hi", "mw_u", "p_mannwhitney",
+    )}
+    for group, f in zip(stats["group"].to_list(), stats["fill_ratio"].to_list()):
+        feedback, controller = split_group(group)
+        x = values[(group, f)]
+        lo, hi = bootstrap_mean_ci(x, _cell_rng(seed, group, f, "mean"), n_boot, level)
+        base_label = f"{feedback}/{BASELINE}"
+        base = values.get((base_label, f))
+        row = dict(feedback=feedback, controller=controller, mean_ci_lo=lo, mean_ci_hi=hi,
+                   baseline=None, median_reduction_pct=math.nan, reduction_ci_lo=math.nan,
+                   reduction_ci_hi=math.nan, mw_u=math.nan, p_mannwhitney=math.nan)
+        if controller != BASELINE and base is not None and len(base) and len(x):
+            row["baseline"] = base_label
+            row["median_reduction_pct"] = median_reduction_pct(x, base)
+            rlo, rhi = bootstrap_reduction_ci(x, base, _cell_rng(seed, group, f, "reduction"), n_boot, level)
+            row["reduction_ci_lo"], row["reduction_ci_hi"] = rlo, rhi
+            res = mannwhitneyu(x, base, alternative="two-sided")
+            row["mw_u"], row["p_mannwhitney"] = float(res.statistic), float(res.pvalue)
+        for k in extra:
+            extra[k].append(row[k])
+    schema = {k: (pl.String if k in ("feedback", "controller", "baseline") else pl.Float64) for k in extra}
+    out = pl.concat([stats, pl.DataFrame(extra, schema=schema)], how="horizontal")
+    front = ["group", "feedback", "controller", "fill_ratio", "n_runs", "median_fitness", "mean_fitness",
+             "mean_ci_lo", "mean_ci_hi", "baseline", "median_reduction_pct", "reduction_ci_lo",
+             "reduction_ci_hi", "mw_u", "p_mannwhitney"]
+    return out.select(front + [c for c in out.columns if c not in front])
+
+
+def _fmt(value, fmt: str) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    return fmt.format(value)
+
+
+def format_table(summary: pl.DataFrame) -> str:
+    """The summary as a markdown table (also what `abm evaluate` prints)."""
+    headers = [h for _, h, _ in TABLE_COLUMNS]
+    lines = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
+    for row in summary.iter_rows(named=True):
+        cells = []
+        for col, _, fmt in TABLE_COLUMNS:
+            if col == "mean_fitness":
+                cells.append(f"{_fmt(row['mean_fitness'], '{:.1f}')} "
+                             f"[{_fmt(row['mean_ci_lo'], '{:.0f}')}, {_fmt(row['mean_ci_hi'], '{:.0f}')}]")
+            elif col == "median_reduction_pct":
+                if row["baseline"] is None:
+                    cells.append("–")
+                else:
+                    cells.append(f"{_fmt(row['median_reduction_pct'], '{:.1f}')} "
+                                 f"[{_fmt(row['reduction_ci_lo'], '{:.1f}')}, "
+                                 f"{_fmt(row['reduction_ci_hi'], '{:.1f}')}]")
+            else:
+                cells.append(_fmt(row[col], fmt))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _atomic_write(path: Path, write) -> None:
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
+    try:
+        write(tmp)
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_summary(summary: pl.DataFrame, out_dir, *, title: str | None = None) -> tuple[Path, Path]:
+    """Write `summary.md` and `summary.parquet` into out_dir, each by temp file + rename."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    md = (f"# {title}\n\n" if title else "") + format_table(summary)
+    md_path, pq_path = out_dir / "summary.md", out_dir / "summary.parquet"
+    _atomic_write(md_path, lambda p: p.write_text(md, encoding="utf-8"))
+    _atomic_write(pq_path, lambda p: summary.write_parquet(p))
+    return md_path, pq_path
+
+
+def nearest_fill_ratio(root, campaign: str, fill_ratio: float, run_ids=None) -> float | None:
+    """`fill_ratio` if the campaign has it, else the stored one closest to it (None if empty)."""
+    present = runs(root, campaign, run_ids).select(pl.col("fill_ratio").unique()).collect()["fill_ratio"]
+    if present.len() == 0:
+        return None
+    arr = present.to_numpy()
+    return float(arr[np.argmin(np.abs(arr - fill_ratio))])
+
+
+def belief_coverage(
+    root, campaign: str, fill_ratio: float, *, n_tiles: int | None = None, run_ids=None
+) -> pl.DataFrame:
+    """Per group and time: mean / sd over runs of the swarm-average belief p = P(f < theta), and of
+    coverage (tiles_covered / n_tiles). Empty if the campaign recorded no series."""
+    n_tiles = n_tiles or n_tiles_default()
+    cell_runs = runs(root, campaign, run_ids).filter(pl.col("fill_ratio") == fill_ratio).select("run_id", "group")
+    series = _filter_ids(store.scan(root, "series", campaign), run_ids)
+    per_run = (
+        series.join(cell_runs, on="run_id", how="inner")
+        .group_by("group", "run_id", "t_s")
+        .agg(belief=pl.col("belief").mean(), coverage=pl.col("tiles_covered").max().cast(pl.Float64) / n_tiles)
+    )
+    return sort_cells_by_time(
+        per_run.group_by("group", "t_s").agg(
+            n_runs=pl.len(),
+            belief_mean=pl.col("belief").mean(),
+            belief_sd=pl.col("belief").std(ddof=1),
+            coverage_mean=pl.col("coverage").mean(),
+            coverage_sd=pl.col("coverage").std(ddof=1),
+        ).collect()
+    )
+
+
+def sort_cells_by_time(df: pl.DataFrame) -> pl.DataFrame:
+    if df.height == 0:
+        return df
+    groups = sorted(df["group"].unique().to_list(), key=_sort_key)
+    rank = pl.DataFrame({"group": groups, "_rank": list(range(len(groups)))})
+    return df.join(rank, on="group").sort(["_rank", "t_s"]).drop("_rank")

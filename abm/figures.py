@@ -1,0 +1,194 @@
+"""The paper's evaluation figures (Chiu et al. 2023, Figures 4-6), drawn from the results store only.
+
+Each `figure_*` function reads a campaign through `abm.analysis` and returns a matplotlib Figure
+(Agg backend, nothing shown); `save_figures` writes them as PNG. The worst-case fitness line is
+n_robots x penalty, with n_robots from the store and the penalty from the fitness config.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import polars as pl  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
+
+from abm import analysis  # noqa: E402
+from abm.config import FitnessConfig  # noqa: E402
+
+# One colour per controller role, lighter shade for the baseline.
+_COLOURS = {"empirical": "#8c8c8c", "optimized": "#1f77b4"}
+_MODE_COLOURS = {"u-": {"empirical": "#9e9e9e", "optimized": "#1f77b4"},
+                 "u+": {"empirical": "#c9a26b", "optimized": "#d62728"}}
+FIGURE5_FILL_RATIO = 0.52
+FIGURE6_FILL_RATIO = 0.52
+
+
+def _colour(group: str) -> str:
+    feedback, controller = analysis.split_group(group)
+    role = "empirical" if controller == analysis.BASELINE else "optimized"
+    return _MODE_COLOURS.get(feedback, _COLOURS)[role]
+
+
+def _modes(groups) -> list[str]:
+    """Feedback modes present, u- before u+."""
+    return sorted({analysis.split_group(g)[0] for g in groups}, key=lambda m: analysis._sort_key(m + "/")[:2])
+
+
+def _groups(values: dict) -> list[str]:
+    return sorted({g for g, _ in values}, key=analysis._sort_key)
+
+
+def figure4_fitness(root, campaign: str, *, fitness: FitnessConfig | None = None, run_ids=None,
+                    jitter_seed: int = 0) -> plt.Figure:
+    """Figure 4: fitness per fill ratio, box + jittered points, one box per group."""
+    values = analysis.fitness_by_cell(root, campaign, run_ids)
+    groups = _groups(values)
+    ratios = sorted({f for _, f in values})
+    rng = np.random.default_rng(jitter_seed)
+    fig, ax = plt.subplots(figsize=(max(7.5, 2.4 * len(ratios) + 2.5), 4.2), constrained_layout=True)
+    width = 0.8 / max(len(groups), 1)
+    for gi, group in enumerate(groups):
+        pos, data = [], []
+        for fi, f in enumerate(ratios):
+            x = values.get((group, f))
+            if x is None or len(x) == 0:
+                continue
+            pos.append(fi + (gi - (len(groups) - 1) / 2) * width)
+            data.append(x)
+        if not data:
+            continue
+        colour = _colour(group)
+        ax.boxplot(data, positions=pos, widths=width * 0.8, showfliers=False, patch_artist=True,
+                   boxprops=dict(facecolor=colour, alpha=0.35, edgecolor=colour),
+                   medianprops=dict(color="black"), whiskerprops=dict(color=colour),
+                   capprops=dict(color=colour))
+        for p, x in zip(pos, data):
+            jitter = rng.uniform(-0.3, 0.3, len(x)) * width
+            ax.scatter(p + jitter, x, s=6, color=colour, alpha=0.7, linewidths=0)
+        ax.scatter([], [], color=colour, label=group)
+    worst = analysis.worst_fitness(root, campaign, fitness)
+    ax.axhline(worst, color="black", ls="--", lw=0.8, label=f"worst case ({worst:,.0f} s)")
+    ax.set_xticks(range(len(ratios)), [f"{f:.2f}" for f in ratios])
+    ax.set_xlabel("fill ratio f (share of white tiles)")
+    ax.set_ylabel("fitness (s, lower is better)")
+    ax.set_title(f"Fitness per fill ratio — campaign {campaign}")
+    ax.set_ylim(bottom=0, top=worst * 1.04)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+    return fig
+
+
+def figure5_belief(root, campaign: str, *, fill_ratio: float = FIGURE5_FILL_RATIO, n_tiles: int | None = None,
+                   run_ids=None) -> plt.Figure | None:
+    """Figure 5: swarm-average belief p = P(f < 0.5) over time, mean +/- sd over runs, with
+    coverage (share of tiles sampled at least once); one panel per feedback mode.
+    None if the campaign recorded no `series`."""
+    f = analysis.nearest_fill_ratio(root, campaign, fill_ratio, run_ids)
+    if f is None:
+        return None
+    df = analysis.belief_coverage(root, campaign, f, n_tiles=n_tiles, run_ids=run_ids)
+    if df.height == 0:
+        return None
+    modes = _modes(df["group"].unique().to_list())
+    fig, axes = plt.subplots(1, len(modes), figsize=(5.2 * len(modes), 4.0), sharey=True,
+                             constrained_layout=True, squeeze=False)
+    for ax, mode in zip(axes[0], modes):
+        for group in sorted(df["group"].unique().to_list(), key=analysis._sort_key):
+            if analysis.split_group(group)[0] != mode:
+                continue
+            g = df.filter(pl.col("group") == group).sort("t_s")
+            t = g["t_s"].to_numpy()
+            m = g["belief_mean"].to_numpy()
+            sd = np.nan_to_num(g["belief_sd"].to_numpy())
+            colour = _colour(group)
+            ax.plot(t, m, color=colour, label=f"{group} belief")
+            ax.fill_between(t, np.clip(m - sd, 0, 1), np.clip(m + sd, 0, 1), color=colour, alpha=0.2,
+                            linewidth=0)
+            ax.plot(t, g["coverage_mean"].to_numpy(), color=colour, ls=":", label=f"{group} coverage")
+        ax.axhline(0.5, color="black", lw=0.5, alpha=0.5)
+        ax.set_ylim(0, 1)
+        ax.set_xlabel("time (s)")
+        ax.set_title(f"{mode}, f = {f:.2f}")
+        ax.legend(fontsize=7, loc="best")
+    axes[0][0].set_ylabel("belief p = P(f < 0.5) / coverage (share of tiles)")
+    fig.suptitle(f"Belief and coverage over time — campaign {campaign} (mean ± sd over runs)", fontsize=10)
+    return fig
+
+
+def log_bins(values: np.ndarray, n_bins: int = 20) -> np.ndarray:
+    """Logarithmically spaced bin edges covering all positive values."""
+    pos = values[values > 0]
+    if len(pos) == 0:
+        return np.logspace(0, 1, n_bins + 1)
+    lo, hi = float(pos.min()), float(pos.max())
+    if hi <= lo:
+        lo, hi = lo / 1.5, hi * 1.5
+    return np.logspace(np.log10(lo), np.log10(hi), n_bins + 1)
+
+
+def figure6_histograms(root, campaign: str, *, fill_ratio: float = FIGURE6_FILL_RATIO,
+                       fitness: FitnessConfig | None = None, n_bins: int = 20, run_ids=None) -> plt.Figure | None:
+    """Figure 6: log-binned fitness histograms at f = 0.52, one panel per feedback mode."""
+    f = analysis.nearest_fill_ratio(root, campaign, fill_ratio, run_ids)
+    if f is None:
+        return None
+    values = {g: x for (g, ff), x in analysis.fitness_by_cell(root, campaign, run_ids).items() if ff == f}
+    modes = _modes(values)
+    edges = log_bins(np.concatenate(list(values.values())), n_bins)
+    worst = analysis.worst_fitness(root, campaign, fitness)
+    fig, axes = plt.subplots(1, len(modes), figsize=(5.2 * len(modes), 3.8), sharey=True,
+                             constrained_layout=True, squeeze=False)
+    for ax, mode in zip(axes[0], modes):
+        for group in sorted(values, key=analysis._sort_key):
+            if analysis.split_group(group)[0] != mode:
+                continue
+            x = values[group]
+            ax.hist(np.clip(x, edges[0], edges[-1]), bins=edges, color=_colour(group), alpha=0.5,
+                    label=f"{group} (n = {len(x)})", edgecolor=_colour(group))
+        ax.axvline(worst, color="black", ls="--", lw=0.8, label=f"worst case ({worst:,.0f} s)")
+        ax.set_xscale("log")
+        ax.set_xlabel("fitness (s, log bins)")
+        ax.set_title(f"{mode}, f = {f:.2f}")
+        ax.legend(fontsize=7, loc="upper left")
+    axes[0][0].set_ylabel("runs")
+    axes[0][0].yaxis.set_major_locator(MaxNLocator(integer=True))
+    fig.suptitle(f"Fitness distribution — campaign {campaign}", fontsize=10)
+    return fig
+
+
+def _save(fig: plt.Figure, path: Path, dpi: int) -> None:
+    tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex}.tmp.png")
+    try:
+        fig.savefig(tmp, dpi=dpi)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+        plt.close(fig)
+
+
+def save_figures(root, campaign: str, out_dir, *, fitness: FitnessConfig | None = None,
+                 n_tiles: int | None = None, run_ids=None, dpi: int = 130) -> dict[str, Path]:
+    """Write figure4_fitness.png, figure5_belief.png (if series were recorded) and
+    figure6_histograms.png into out_dir; returns {name: path} of those written."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    made = {
+        "figure4_fitness": figure4_fitness(root, campaign, fitness=fitness, run_ids=run_ids),
+        "figure5_belief": figure5_belief(root, campaign, n_tiles=n_tiles, run_ids=run_ids),
+        "figure6_histograms": figure6_histograms(root, campaign, fitness=fitness, run_ids=run_ids),
+    }
+    paths = {}
+    for name, fig in made.items():
+        if fig is None:
+            continue
+        paths[name] = out_dir / f"{name}.png"
+        _save(fig, paths[name], dpi)
+    return paths
