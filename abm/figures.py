@@ -1,7 +1,7 @@
 """The paper's evaluation figures (Chiu et al. 2023, Figures 4-6), drawn from the results store only.
 
 Each `figure_*` function reads a campaign through `abm.analysis` and returns a matplotlib Figure
-(Agg backend, nothing shown); `save_figures` writes them as PNG. The worst-case fitness line is
+(drawn on an Agg canvas without pyplot, so no global backend is touched and nothing is shown); `save_figures` writes them as PNG. The worst-case fitness line is
 n_robots x penalty, with n_robots from the store and the penalty from the fitness config.
 """
 
@@ -11,17 +11,16 @@ import os
 import uuid
 from pathlib import Path
 
-import matplotlib
+import io
 
-matplotlib.use("Agg")
+import numpy as np
+import polars as pl
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import polars as pl  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
-
-from abm import analysis  # noqa: E402
-from abm.config import FitnessConfig  # noqa: E402
+from abm import analysis
+from abm.config import FitnessConfig
 
 # One colour per controller role, lighter shade for the baseline.
 _COLOURS = {"empirical": "#8c8c8c", "optimized": "#1f77b4"}
@@ -37,6 +36,19 @@ def _colour(group: str) -> str:
     return _MODE_COLOURS.get(feedback, _COLOURS)[role]
 
 
+def _figure(figsize) -> Figure:
+    fig = Figure(figsize=figsize, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def to_png(fig: Figure, dpi: int = 110) -> bytes:
+    """PNG bytes of a figure (what the notebook displays)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()
+
+
 def _modes(groups) -> list[str]:
     """Feedback modes present, u- before u+."""
     return sorted({analysis.split_group(g)[0] for g in groups}, key=lambda m: analysis._sort_key(m + "/")[:2])
@@ -47,13 +59,14 @@ def _groups(values: dict) -> list[str]:
 
 
 def figure4_fitness(root, campaign: str, *, fitness: FitnessConfig | None = None, run_ids=None,
-                    jitter_seed: int = 0) -> plt.Figure:
+                    jitter_seed: int = 0) -> Figure:
     """Figure 4: fitness per fill ratio, box + jittered points, one box per group."""
     values = analysis.fitness_by_cell(root, campaign, run_ids)
     groups = _groups(values)
     ratios = sorted({f for _, f in values})
     rng = np.random.default_rng(jitter_seed)
-    fig, ax = plt.subplots(figsize=(max(7.5, 2.4 * len(ratios) + 2.5), 4.2), constrained_layout=True)
+    fig = _figure(figsize=(max(7.5, 2.4 * len(ratios) + 2.5), 4.2))
+    ax = fig.subplots()
     width = 0.8 / max(len(groups), 1)
     for gi, group in enumerate(groups):
         pos, data = [], []
@@ -86,7 +99,7 @@ def figure4_fitness(root, campaign: str, *, fitness: FitnessConfig | None = None
 
 
 def figure5_belief(root, campaign: str, *, fill_ratio: float = FIGURE5_FILL_RATIO, n_tiles: int | None = None,
-                   run_ids=None) -> plt.Figure | None:
+                   run_ids=None) -> Figure | None:
     """Figure 5: swarm-average belief p = P(f < 0.5) over time, mean +/- sd over runs, with
     coverage (share of tiles sampled at least once); one panel per feedback mode.
     None if the campaign recorded no `series`."""
@@ -97,8 +110,8 @@ def figure5_belief(root, campaign: str, *, fill_ratio: float = FIGURE5_FILL_RATI
     if df.height == 0:
         return None
     modes = _modes(df["group"].unique().to_list())
-    fig, axes = plt.subplots(1, len(modes), figsize=(5.2 * len(modes), 4.0), sharey=True,
-                             constrained_layout=True, squeeze=False)
+    fig = _figure(figsize=(5.2 * len(modes), 4.0))
+    axes = fig.subplots(1, len(modes), sharey=True, squeeze=False)
     for ax, mode in zip(axes[0], modes):
         for group in sorted(df["group"].unique().to_list(), key=analysis._sort_key):
             if analysis.split_group(group)[0] != mode:
@@ -134,7 +147,7 @@ def log_bins(values: np.ndarray, n_bins: int = 20) -> np.ndarray:
 
 
 def figure6_histograms(root, campaign: str, *, fill_ratio: float = FIGURE6_FILL_RATIO,
-                       fitness: FitnessConfig | None = None, n_bins: int = 20, run_ids=None) -> plt.Figure | None:
+                       fitness: FitnessConfig | None = None, n_bins: int = 20, run_ids=None) -> Figure | None:
     """Figure 6: log-binned fitness histograms at f = 0.52, one panel per feedback mode."""
     f = analysis.nearest_fill_ratio(root, campaign, fill_ratio, run_ids)
     if f is None:
@@ -143,8 +156,8 @@ def figure6_histograms(root, campaign: str, *, fill_ratio: float = FIGURE6_FILL_
     modes = _modes(values)
     edges = log_bins(np.concatenate(list(values.values())), n_bins)
     worst = analysis.worst_fitness(root, campaign, fitness)
-    fig, axes = plt.subplots(1, len(modes), figsize=(5.2 * len(modes), 3.8), sharey=True,
-                             constrained_layout=True, squeeze=False)
+    fig = _figure(figsize=(5.2 * len(modes), 3.8))
+    axes = fig.subplots(1, len(modes), sharey=True, squeeze=False)
     for ax, mode in zip(axes[0], modes):
         for group in sorted(values, key=analysis._sort_key):
             if analysis.split_group(group)[0] != mode:
@@ -163,15 +176,17 @@ def figure6_histograms(root, campaign: str, *, fill_ratio: float = FIGURE6_FILL_
     return fig
 
 
-def _save(fig: plt.Figure, path: Path, dpi: int) -> None:
+def _save(fig: Figure, path: Path, dpi: int) -> None:
     tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex}.tmp.png")
     try:
-        fig.savefig(tmp, dpi=dpi)
+        with open(tmp, "wb") as fh:
+            fh.write(to_png(fig, dpi))
+            fh.flush()
+            os.fsync(fh.fileno())
         os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
-        plt.close(fig)
 
 
 def save_figures(root, campaign: str, out_dir, *, fitness: FitnessConfig | None = None,
