@@ -1,0 +1,121 @@
+"""Config-level entry points used by the commands: batched runs to store tables, PSO fitness, run ids.
+
+Takes the plain dataclasses of `abm.config` (never a Hydra object), validates them, and calls the
+engine. Everything here is deterministic in (config, seed).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import time
+from collections.abc import Sequence
+
+import numpy as np
+import polars as pl
+
+from abm import validate
+from abm.config import ControllerConfig
+from abm.engine import BatchResult, simulate
+from abm.results import result_tables
+from abm.scenario import Scenario
+
+# Fields that do not change a run's outcome (labels, capacities, threading) stay out of its hash.
+_NOT_EFFECTIVE = {"name", "decisions_capacity", "threads", "batch_size", "max_placement_draws"}
+
+
+def _effective(obj) -> dict:
+    d = dataclasses.asdict(obj)
+    return {k: v for k, v in d.items() if k not in _NOT_EFFECTIVE}
+
+
+def effective_config(cfg, controller: ControllerConfig | None = None) -> dict:
+    sc = Scenario.from_config(cfg)
+    ctrl = cfg.controller if controller is None else controller
+    ctrl_d = _effective(ctrl)
+    for k in ("tau", "s", "h"):
+        ctrl_d[k] = int(ctrl_d[k])
+    ctrl_d["d_mm"] = float(ctrl_d["d_mm"])
+    return {
+        "arena": _effective(cfg.arena),
+        "robot": _effective(cfg.robot),
+        "controller": ctrl_d,
+        "comms": _effective(cfg.comms),
+        "sim": _effective(cfg.sim),
+        "penalty_s": sc.penalty_s,
+    }
+
+
+def config_hash(cfg, controller: ControllerConfig | None = None) -> str:
+    blob = json.dumps(effective_config(cfg, controller), sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def run_id(cfg, controller: ControllerConfig | None, seed: int) -> str:
+    """Stable id of a run: hash of its effective config and its seed."""
+    return hashlib.sha256(f"{config_hash(cfg, controller)}:{int(seed)}".encode()).hexdigest()[:20]
+
+
+def check(cfg, controllers: Sequence[ControllerConfig] | None = None) -> None:
+    validate.check_scenario(cfg)
+    for i, c in enumerate(controllers or ()):
+        validate.check_controller(c, cfg.robot, prefix="controller" if len(controllers) == 1 else f"controllers[{i}]")
+
+
+def simulate_config(cfg, seeds: Sequence[int], controllers: Sequence[ControllerConfig] | None = None, *,
+                    series_every_s: float | None = None, record_readings: bool = False,
+                    msg_capacity: int = 0, threads: int | None = None) -> BatchResult:
+    seeds = [int(s) for s in seeds]
+    controllers = [cfg.controller] * len(seeds) if controllers is None else list(controllers)
+    check(cfg, controllers[:1] if len({id(c) for c in controllers}) == 1 else controllers)
+    sc = Scenario.from_config(cfg)
+    every = 0 if series_every_s is None else max(1, int(round(series_every_s / cfg.sim.dt_s)))
+    return simulate(sc, controllers, seeds, series_every_steps=every, record_readings=record_readings,
+                    msg_capacity=msg_capacity, threads=cfg.sim.threads if threads is None else threads)
+
+
+def run_batch(cfg, seeds: Sequence[int], controllers: Sequence[ControllerConfig] | None = None, *,
+              group: str | None = None, series_every_s: float | None = None, progress=None,
+              threads: int | None = None) -> dict[str, pl.DataFrame]:
+    """Simulate one run per seed as one batched call; return the store tables of SPEC 10.
+
+    `progress` (optional) is called with the number of runs finished when the batch is done.
+    """
+    seeds = [int(s) for s in seeds]
+    controllers = [cfg.controller] * len(seeds) if controllers is None else list(controllers)
+    t0 = time.perf_counter()
+    res = simulate_config(cfg, seeds, controllers, series_every_s=series_every_s, threads=threads)
+    wall = time.perf_counter() - t0
+    ids = [run_id(cfg, c, s) for c, s in zip(controllers, seeds)]
+    hashes = [config_hash(cfg, c) for c in controllers]
+    tables = result_tables(res, run_ids=ids, config_hashes=hashes, campaign=cfg.campaign,
+                           group=group, wall_s=wall / max(1, len(seeds)))
+    if progress is not None:
+        progress(len(seeds))
+    return tables
+
+
+def particle_controllers(base: ControllerConfig, positions: np.ndarray, feedback: bool | None = None):
+    """Controllers for PSO positions [P, 4] = (tau, s, d_mm, h); tau, s, h truncated to integers."""
+    out = []
+    for tau, s, d, h in np.asarray(positions, dtype=float).reshape(-1, 4):
+        out.append(dataclasses.replace(
+            base, name="particle", tau=int(tau), s=int(s), d_mm=float(d), h=int(h),
+            feedback=base.feedback if feedback is None else bool(feedback)))
+    return out
+
+
+def evaluate_fitness(cfg, positions: np.ndarray, seeds: np.ndarray, feedback: bool | None = None,
+                     threads: int | None = None) -> np.ndarray:
+    """Run fitness [P, K] of PSO positions [P, 4] on seeds [K] (same for all) or [P, K]."""
+    positions = np.asarray(positions, dtype=float).reshape(-1, 4)
+    p = positions.shape[0]
+    seeds = np.asarray(seeds, dtype=np.int64)
+    if seeds.ndim == 1:
+        seeds = np.broadcast_to(seeds, (p, seeds.shape[0]))
+    k = seeds.shape[1]
+    ctrls = particle_controllers(cfg.controller, positions, feedback)
+    flat_ctrls = [c for c in ctrls for _ in range(k)]
+    res = simulate_config(cfg, seeds.reshape(-1).tolist(), flat_ctrls, threads=threads)
+    return res.fitness.reshape(p, k)

@@ -1,0 +1,147 @@
+"""Public face of the batch kernel: prepare arrays, call `kernel.simulate_batch`, return a BatchResult.
+
+Users never see a kernel signature. A result depends only on (scenario, controller, seed) per run:
+every run's randomness is keyed by its own seed, so batch size, position and thread count do not
+matter (tests/test_determinism.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+from abm import kernel as K
+from abm.config import ControllerConfig
+from abm.fitness import fitness_from_log
+from abm.scenario import Scenario, controller_arrays, initial_poses, run_key, tile_pattern
+
+
+@dataclass
+class BatchResult:
+    """Outputs of a batch of B runs with N robots each (arrays keep the leading batch axis)."""
+
+    scenario: Scenario
+    controllers: list[ControllerConfig]
+    seeds: np.ndarray  # [B]
+    white: np.ndarray  # [B, tiles^2] uint8
+    init_pose: np.ndarray  # [B, N, 3]
+    robot_int: np.ndarray  # [B, N, N_RI]  columns kernel.R_*
+    robot_float: np.ndarray  # [B, N, N_RF]  columns kernel.F_*
+    dec_step: np.ndarray  # [B, N, cap] step after which the decision was made (t + 1)
+    dec_val: np.ndarray  # [B, N, cap]
+    robot_fitness: np.ndarray  # [B, N]
+    tiles_covered: np.ndarray  # [B]
+    series_every_steps: int = 0
+    series_pose: np.ndarray | None = None  # [B, R, N, 3]
+    series_belief: np.ndarray | None = None  # [B, R, N]
+    series_state: np.ndarray | None = None  # [B, R, N]
+    series_decision: np.ndarray | None = None  # [B, R, N]
+    series_covered: np.ndarray | None = None  # [B, R]
+    series_readings: np.ndarray | None = None  # [B, R, N, 10] mm
+    msg_log: np.ndarray | None = None  # [B, M, 5] columns kernel.M_*
+    msg_count: np.ndarray | None = None  # [B]
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def fitness(self) -> np.ndarray:
+        return self.robot_fitness.sum(axis=1)
+
+    @property
+    def n_decisions(self) -> np.ndarray:
+        return self.robot_int[..., K.R_N_DEC]
+
+    @property
+    def final_decision(self) -> np.ndarray:
+        return self.robot_int[..., K.R_FINAL]
+
+
+def _dims(sc: Scenario, controllers, series_every: int, dec_cap: int, msg_cap: int, readings: bool):
+    turn = {int(c.turn_steps_max) for c in controllers}
+    pause = {int(c.pause_steps) for c in controllers}
+    if len(turn) != 1 or len(pause) != 1:
+        raise ValueError("controllers of one batch must share turn_steps_max and pause_steps")
+    d = np.zeros(K.N_DIMS, np.int64)
+    d[K.D_N] = sc.robot.n
+    d[K.D_TILES] = sc.arena.tiles
+    d[K.D_STEPS] = sc.n_steps
+    d[K.D_TURN_MAX] = turn.pop()
+    d[K.D_PAUSE] = pause.pop()
+    d[K.D_LATENCY] = sc.comms.latency_steps
+    d[K.D_SERIES_EVERY] = series_every
+    d[K.D_DEC_CAP] = dec_cap
+    d[K.D_MSG_CAP] = msg_cap
+    d[K.D_READINGS] = int(readings)
+    return d
+
+
+def simulate(scenario: Scenario, controllers: list[ControllerConfig] | ControllerConfig, seeds,
+             *, series_every_steps: int = 0, record_readings: bool = False, msg_capacity: int = 0,
+             threads: int | None = None) -> BatchResult:
+    """Run len(seeds) simulations; controllers is one config for all or one per seed."""
+    seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
+    b = seeds.shape[0]
+    if isinstance(controllers, ControllerConfig):
+        controllers = [controllers] * b
+    controllers = list(controllers)
+    if len(controllers) != b:
+        raise ValueError(f"{len(controllers)} controllers for {b} seeds")
+    sc = scenario
+    n = sc.robot.n
+    white = np.stack([tile_pattern(sc, int(s)) for s in seeds]) if b else np.zeros((0, sc.arena.tiles**2), np.uint8)
+    poses = [initial_poses(sc, int(s)) for s in seeds]
+    x0 = np.array([p[0] for p in poses]).reshape(b, n)
+    y0 = np.array([p[1] for p in poses]).reshape(b, n)
+    th0 = np.array([p[2] for p in poses]).reshape(b, n)
+    keys = np.array([run_key(int(s)) for s in seeds], dtype=np.uint64)
+    ci, cf = controller_arrays(controllers)
+    correct = np.full(b, sc.correct_decision, np.int64)
+    phys = sc.phys()
+    layout = sc.layout()
+    every = int(series_every_steps)
+    n_rec = sc.n_steps // every + 1 if every > 0 else 0
+    dec_cap = int(sc.sim.decisions_capacity)
+    n_threads = numba.config.NUMBA_NUM_THREADS if threads is None else int(threads)
+    previous = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(n_threads, numba.config.NUMBA_NUM_THREADS)))
+    try:
+        while True:
+            dims = _dims(sc, controllers, every, dec_cap, msg_capacity, record_readings)
+            out_ri = np.zeros((b, n, K.N_RI), np.int64)
+            out_rf = np.zeros((b, n, K.N_RF))
+            dec_step = np.zeros((b, n, dec_cap), np.int64)
+            dec_val = np.full((b, n, dec_cap), -1, np.int8)
+            ser_pose = np.zeros((b, n_rec, n, 3))
+            ser_belief = np.zeros((b, n_rec, n))
+            ser_state = np.zeros((b, n_rec, n), np.int8)
+            ser_dec = np.zeros((b, n_rec, n), np.int8)
+            ser_cov = np.zeros((b, n_rec), np.int32)
+            ser_read = np.zeros((b, n_rec if record_readings else 0, n, layout.shape[0]))
+            msg_log = np.zeros((b, msg_capacity, K.N_M), np.int64)
+            msg_count = np.zeros(b, np.int64)
+            covered = np.zeros(b, np.int64)
+            K.simulate_batch(white, x0, y0, th0, keys, ci, cf, phys, dims, layout, correct, out_ri, out_rf,
+                             dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec, ser_cov, ser_read,
+                             msg_log, msg_count, covered)
+            if b == 0 or out_ri[..., K.R_N_DEC].max() <= dec_cap:
+                break
+            dec_cap = int(out_ri[..., K.R_N_DEC].max()) * 2  # rare: a robot flipped more than the log holds
+    finally:
+        numba.set_num_threads(previous)
+    rf = fitness_from_log(dec_step, dec_val, out_ri[..., K.R_N_DEC], out_ri[..., K.R_FINAL], correct,
+                          sc.sim.dt_s, sc.penalty_s)
+    res = BatchResult(
+        scenario=sc, controllers=controllers, seeds=seeds, white=white,
+        init_pose=np.stack([x0, y0, th0], axis=-1), robot_int=out_ri, robot_float=out_rf,
+        dec_step=dec_step, dec_val=dec_val, robot_fitness=rf, tiles_covered=covered,
+    )
+    if every > 0:
+        res.series_every_steps = every
+        res.series_pose, res.series_belief, res.series_state = ser_pose, ser_belief, ser_state
+        res.series_decision, res.series_covered = ser_dec, ser_cov
+        if record_readings:
+            res.series_readings = ser_read
+    if msg_capacity > 0:
+        res.msg_log, res.msg_count = msg_log, msg_count
+    return res

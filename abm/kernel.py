@@ -1,0 +1,436 @@
+"""The time-stepped simulation kernel: a batch of runs, each stepped 8 ms at a time (SPEC 2-7).
+
+`simulate_batch` is a numba `prange` over runs; every run owns its parameters, seed key and state.
+Inside step t (SPEC 4): (1) radio events due at t enter inboxes; (2) each robot, in index order,
+senses on the start-of-step poses and makes one FSM transition; (3) robots move in index order
+with contact blocking. Poses inside a motion segment are computed from the segment start and the
+number of executed moves, never accumulated.
+
+Sensing is skipped where its outcome is already fixed: in RW a robot whose nearest obstacle is
+farther than d plus the largest possible noise cannot read < d on a front sensor, and no state
+other than RW and CA reads sensors at all. Noise is counter-based (abm.rng), so skipping shifts
+no stream. The plain-Python reference in tests/reference.py steps every sensor every RW/CA step;
+the two must agree exactly.
+
+Arrays, not config objects, cross this boundary; index constants below name their columns.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange, uint64
+
+from abm import rng
+from abm.betainc import betainc
+from abm.sensing import exact_reading_mm, noisy_reading_mm
+
+# FSM states (SPEC 4)
+RW, CA, PAUSE, OBS, SEND, PULL, CHECK = 0, 1, 2, 3, 4, 5, 6
+STATE_NAMES = ("RW", "CA", "PAUSE", "OBS", "SEND", "PULL", "CHECK")
+# wheel commands
+STOP, FORWARD, BACKWARD, LEFT, RIGHT = 0, 1, 2, 3, 4
+COMMAND_NAMES = ("stop", "forward", "backward", "left", "right")
+
+# phys: float64 scenario constants shared by the batch
+P_SIZE, P_RADIUS, P_STEP, P_DTHETA, P_RANGE_MM, P_NOISE_MM, P_TILE, P_COMM_RANGE, P_DROP, P_FLIP, P_FRONT_OFF = range(11)
+N_PHYS = 11
+# dims: int64 scenario constants
+D_N, D_TILES, D_STEPS, D_TURN_MAX, D_PAUSE, D_LATENCY, D_SERIES_EVERY, D_DEC_CAP, D_MSG_CAP, D_READINGS = range(10)
+N_DIMS = 10
+# per-run controller parameters
+CI_TAU, CI_S, CI_H, CI_FEEDBACK = range(4)
+N_CI = 4
+CF_D_MM, CF_ALPHA0, CF_BETA0, CF_P_C, CF_THETA = range(5)
+N_CF = 5
+# per-robot integer outputs
+(R_FINAL, R_FIRST, R_N_DEC, R_N_OBS, R_SENT, R_DELIVERED, R_DROPPED, R_CONSUMED, R_CA_STEPS,
+ R_CA_LONGEST, R_FIRST_STEP, R_LAST_STEP) = range(12)
+N_RI = 12
+# per-robot float outputs
+F_X, F_Y, F_THETA, F_BELIEF, F_ALPHA, F_BETA = range(6)
+N_RF = 6
+# message log columns
+M_SEND_STEP, M_DELIVER_STEP, M_SENDER, M_RECEIVER, M_VALUE = range(5)
+N_M = 5
+
+
+@njit(cache=True)
+def _front_may_trigger(i, x, y, xs, ys, n, size_m, radius_m, front_off_m, noise_mm, d_mm):
+    """False only if no front sensor of robot i can possibly read below d (conservative bound)."""
+    lb = min(min(x, y), min(size_m - x, size_m - y))
+    nearest2 = math.inf
+    for j in range(n):
+        if j != i:
+            dx = x - xs[j]
+            dy = y - ys[j]
+            d2 = dx * dx + dy * dy
+            if d2 < nearest2:
+                nearest2 = d2
+    if nearest2 < math.inf:
+        lb = min(lb, math.sqrt(nearest2) - radius_m)
+    lb_mm = (lb - front_off_m) * 1000.0 - noise_mm * rng.Z_MAX - 1e-6
+    return lb_mm < d_mm
+
+
+@njit(cache=True)
+def _read(layout, k, i, x, y, c, s, xs, ys, phys, step_k):
+    e = exact_reading_mm(layout, k, x, y, c, s, phys[P_SIZE], xs, ys, i, phys[P_RADIUS], phys[P_RANGE_MM])
+    if phys[P_NOISE_MM] == 0.0:
+        return e
+    return noisy_reading_mm(e, phys[P_NOISE_MM], rng.sensor_normal(step_k, k), phys[P_RANGE_MM])
+
+
+@njit(cache=True)
+def ca_command(r, d):
+    """Collision-avoidance rule of SPEC 4 on readings r[0..9]: the first rule that applies."""
+    if (r[0] < d and r[1] < d) or (r[2] < d and r[3] < d):
+        return BACKWARD
+    if r[6] < d or r[7] < d:
+        return LEFT
+    if r[8] < d or r[9] < d:
+        return RIGHT
+    if r[2] < r[3] or r[4] < r[5]:
+        return RIGHT
+    if r[3] < r[2] or r[5] < r[4]:
+        return LEFT
+    if r[0] < r[1]:
+        return RIGHT
+    return LEFT
+
+
+@njit(cache=True)
+def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correct,
+                 out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
+                 ser_cov, ser_read, msg_log, msg_count):
+    """One run from its initial poses to the end; writes into the given output slices."""
+    n = dims[D_N]
+    n_tiles = dims[D_TILES]
+    n_steps = dims[D_STEPS]
+    turn_max = dims[D_TURN_MAX]
+    pause_steps = dims[D_PAUSE]
+    latency = dims[D_LATENCY]
+    every = dims[D_SERIES_EVERY]
+    dec_cap = dims[D_DEC_CAP]
+    msg_cap = dims[D_MSG_CAP]
+    record_readings = dims[D_READINGS] != 0
+    tau = ci[CI_TAU]
+    s_max = ci[CI_S]
+    h = ci[CI_H]
+    feedback = ci[CI_FEEDBACK] != 0
+    d_mm = cf[CF_D_MM]
+    p_c = cf[CF_P_C]
+    theta = cf[CF_THETA]
+    size_m = phys[P_SIZE]
+    radius_m = phys[P_RADIUS]
+    step_m = phys[P_STEP]
+    dtheta = phys[P_DTHETA]
+    tile_m = phys[P_TILE]
+    comm_range = phys[P_COMM_RANGE]
+    drop_p = phys[P_DROP]
+    flip_p = phys[P_FLIP]
+    noise_mm = phys[P_NOISE_MM]
+    front_off = phys[P_FRONT_OFF]
+    lo = radius_m
+    hi = size_m - radius_m
+    min_d2 = 4.0 * radius_m * radius_m
+    comm_r2 = comm_range * comm_range
+
+    # pose and motion segments
+    xs = x0.copy()
+    ys = y0.copy()
+    ths = th0.copy()
+    cmd = np.zeros(n, np.int64)
+    seg_x = x0.copy()
+    seg_y = y0.copy()
+    seg_th = th0.copy()
+    seg_dx = np.zeros(n)
+    seg_dy = np.zeros(n)
+    seg_k = np.zeros(n, np.int64)
+    # controller
+    fsm = np.zeros(n, np.int64)
+    fwd = np.zeros(n, np.int64)
+    turn = np.zeros(n, np.int64)
+    turn_cmd = np.full(n, LEFT, np.int64)
+    pause_ctr = np.zeros(n, np.int64)
+    draws = np.zeros(n, np.int64)
+    alpha = np.full(n, cf[CF_ALPHA0])
+    beta = np.full(n, cf[CF_BETA0])
+    belief = np.full(n, betainc(cf[CF_ALPHA0], cf[CF_BETA0], theta))
+    obs = np.zeros(n, np.int64)
+    obs_start = np.zeros(n, np.int64)
+    decision = np.full(n, -1, np.int64)
+    last_colour = np.zeros(n, np.int64)
+    inbox_white = np.zeros(n, np.int64)
+    inbox_n = np.zeros(n, np.int64)
+    ca_run = np.zeros(n, np.int64)
+    ri = np.zeros((n, out_ri.shape[1]), np.int64)
+    ri[:, R_FINAL] = -1
+    ri[:, R_FIRST] = -1
+    ri[:, R_FIRST_STEP] = -1
+    ri[:, R_LAST_STEP] = -1
+    readings = np.zeros(layout.shape[0])
+    sampled = np.zeros(n_tiles * n_tiles, np.bool_)
+    covered = 0
+    # per-robot stream keys
+    noise_key = np.empty(n, np.uint64)
+    walk_key = np.empty(n, np.uint64)
+    drop_key = np.empty(n, np.uint64)
+    flip_key = np.empty(n, np.uint64)
+    for i in range(n):
+        noise_key[i] = rng.stream_key(run_key, rng.PURPOSE_NOISE, i)
+        walk_key[i] = rng.stream_key(run_key, rng.PURPOSE_WALK, i)
+        drop_key[i] = rng.stream_key(run_key, rng.PURPOSE_DROP, i)
+        flip_key[i] = rng.stream_key(run_key, rng.PURPOSE_COLOUR, i)
+    # radio event queue: FIFO ring; constant latency keeps it ordered by (delivery step, sender, seq)
+    q_cap = n * max(n - 1, 1) * latency + 1
+    q_step = np.zeros(q_cap, np.int64)
+    q_send = np.zeros(q_cap, np.int64)
+    q_sender = np.zeros(q_cap, np.int64)
+    q_recv = np.zeros(q_cap, np.int64)
+    q_val = np.zeros(q_cap, np.int64)
+    q_head = 0
+    q_len = 0
+    n_logged = 0
+    rec = 0
+    n_rec = ser_pose.shape[0]
+
+    for t in range(n_steps + 1):
+        # -- series sample: the state at the start of step t (t == n_steps: the end of the run)
+        if every > 0 and t % every == 0 and rec < n_rec:
+            for i in range(n):
+                ser_pose[rec, i, 0] = xs[i]
+                ser_pose[rec, i, 1] = ys[i]
+                ser_pose[rec, i, 2] = ths[i]
+                ser_belief[rec, i] = belief[i]
+                ser_state[rec, i] = fsm[i]
+                ser_dec[rec, i] = decision[i]
+                if record_readings:
+                    c = math.cos(ths[i])
+                    s = math.sin(ths[i])
+                    sk = rng.step_key(noise_key[i], t)
+                    for k in range(layout.shape[0]):
+                        ser_read[rec, i, k] = _read(layout, k, i, xs[i], ys[i], c, s, xs, ys, phys, sk)
+            ser_cov[rec] = covered
+            rec += 1
+        if t == n_steps:
+            break
+
+        # -- (1) radio events due at t enter the inboxes
+        while q_len > 0 and q_step[q_head] <= t:
+            j = q_recv[q_head]
+            inbox_white[j] += q_val[q_head]
+            inbox_n[j] += 1
+            ri[j, R_DELIVERED] += 1
+            if n_logged < msg_cap:
+                msg_log[n_logged, M_SEND_STEP] = q_send[q_head]
+                msg_log[n_logged, M_DELIVER_STEP] = q_step[q_head]
+                msg_log[n_logged, M_SENDER] = q_sender[q_head]
+                msg_log[n_logged, M_RECEIVER] = j
+                msg_log[n_logged, M_VALUE] = q_val[q_head]
+            n_logged += 1
+            q_head = (q_head + 1) % q_cap
+            q_len -= 1
+
+        # -- (2) one FSM transition per robot, on start-of-step poses
+        for i in range(n):
+            st = fsm[i]
+            if st == CA:
+                ca_run[i] += 1
+                ri[i, R_CA_STEPS] += 1
+                if ca_run[i] > ri[i, R_CA_LONGEST]:
+                    ri[i, R_CA_LONGEST] = ca_run[i]
+            else:
+                ca_run[i] = 0
+            new_cmd = cmd[i]
+            if st == RW:
+                near = False
+                if _front_may_trigger(i, xs[i], ys[i], xs, ys, n, size_m, radius_m, front_off, noise_mm, d_mm):
+                    c = math.cos(ths[i])
+                    s = math.sin(ths[i])
+                    sk = rng.step_key(noise_key[i], t)
+                    for k in range(4):
+                        if _read(layout, k, i, xs[i], ys[i], c, s, xs, ys, phys, sk) < d_mm:
+                            near = True
+                            break
+                if near:
+                    fsm[i] = CA
+                else:
+                    if (t + i) % tau == 0:
+                        fsm[i] = PAUSE
+                        pause_ctr[i] = pause_steps
+                    if fwd[i] > 0:
+                        new_cmd = FORWARD
+                        fwd[i] -= 1
+                    elif turn[i] > 0:
+                        new_cmd = turn_cmd[i]
+                        turn[i] -= 1
+                    else:
+                        c3 = uint64(3 * draws[i])
+                        fwd[i] = int(rng.uniform01(rng.mix(walk_key[i], c3)) * s_max)
+                        turn[i] = int(rng.uniform01(rng.mix(walk_key[i], c3 + uint64(1))) * turn_max)
+                        if rng.uniform01(rng.mix(walk_key[i], c3 + uint64(2))) < 0.5:
+                            turn_cmd[i] = LEFT
+                        else:
+                            turn_cmd[i] = RIGHT
+                        draws[i] += 1
+            elif st == CA:
+                c = math.cos(ths[i])
+                s = math.sin(ths[i])
+                sk = rng.step_key(noise_key[i], t)
+                for k in range(layout.shape[0]):
+                    readings[k] = _read(layout, k, i, xs[i], ys[i], c, s, xs, ys, phys, sk)
+                if readings[0] > d_mm and readings[1] > d_mm and readings[2] > d_mm and readings[3] > d_mm:
+                    fsm[i] = RW
+                else:
+                    new_cmd = ca_command(readings, d_mm)
+            elif st == PAUSE:
+                new_cmd = STOP
+                if pause_ctr[i] == 0:
+                    fsm[i] = OBS
+                else:
+                    pause_ctr[i] -= 1
+            elif st == OBS:
+                ix = min(max(int(xs[i] / tile_m), 0), n_tiles - 1)
+                iy = min(max(int(ys[i] / tile_m), 0), n_tiles - 1)
+                tile = iy * n_tiles + ix
+                colour = np.int64(white[tile])
+                if flip_p > 0.0 and rng.uniform01(rng.mix(flip_key[i], uint64(ri[i, R_N_OBS]))) < flip_p:
+                    colour = 1 - colour
+                alpha[i] += colour
+                beta[i] += 1 - colour
+                obs[i] += 1
+                ri[i, R_N_OBS] += 1
+                last_colour[i] = colour
+                if not sampled[tile]:
+                    sampled[tile] = True
+                    covered += 1
+                fsm[i] = SEND
+            elif st == SEND:
+                value = decision[i] if (feedback and decision[i] != -1) else last_colour[i]
+                seq = ri[i, R_SENT]
+                ri[i, R_SENT] += 1
+                for j in range(n):
+                    if j == i:
+                        continue
+                    ok = True
+                    if comm_range < math.inf:
+                        dx = xs[i] - xs[j]
+                        dy = ys[i] - ys[j]
+                        ok = dx * dx + dy * dy <= comm_r2
+                    if ok and drop_p > 0.0:
+                        ok = rng.uniform01(rng.mix(rng.mix(drop_key[i], uint64(seq)), uint64(j))) >= drop_p
+                    if ok:
+                        slot = (q_head + q_len) % q_cap
+                        q_step[slot] = t + latency
+                        q_send[slot] = t
+                        q_sender[slot] = i
+                        q_recv[slot] = j
+                        q_val[slot] = value
+                        q_len += 1
+                    else:
+                        ri[i, R_DROPPED] += 1
+                fsm[i] = PULL
+            elif st == PULL:
+                alpha[i] += inbox_white[i]
+                beta[i] += inbox_n[i] - inbox_white[i]
+                ri[i, R_CONSUMED] += inbox_n[i]
+                inbox_white[i] = 0
+                inbox_n[i] = 0
+                p = betainc(alpha[i], beta[i], theta)
+                belief[i] = p
+                d = decision[i]
+                if (d == -1 and (p > p_c or 1.0 - p > p_c)) or (d == 1 and p > p_c) or (d == 0 and 1.0 - p > p_c):
+                    fsm[i] = CHECK
+                else:
+                    obs_start[i] = 0
+                    fsm[i] = RW
+            else:  # CHECK
+                decide = False
+                if h == 0:
+                    decide = True
+                else:
+                    if obs_start[i] == 0:
+                        obs_start[i] = obs[i]
+                    if obs[i] - obs_start[i] >= h:
+                        decide = True
+                        obs_start[i] = 0
+                if decide:
+                    new_d = 0 if belief[i] > p_c else 1
+                    decision[i] = new_d
+                    k = ri[i, R_N_DEC]
+                    if k < dec_cap:
+                        dec_step[i, k] = t + 1
+                        dec_val[i, k] = new_d
+                    ri[i, R_N_DEC] += 1
+                    if k == 0:
+                        ri[i, R_FIRST] = new_d
+                        ri[i, R_FIRST_STEP] = t + 1
+                    ri[i, R_LAST_STEP] = t + 1
+                fsm[i] = RW
+            if new_cmd != cmd[i]:
+                cmd[i] = new_cmd
+                seg_x[i] = xs[i]
+                seg_y[i] = ys[i]
+                seg_th[i] = ths[i]
+                seg_dx[i] = step_m * math.cos(ths[i])
+                seg_dy[i] = step_m * math.sin(ths[i])
+                seg_k[i] = 0
+
+        # -- (3) moves in index order; a blocked translation does not happen
+        for i in range(n):
+            c = cmd[i]
+            if c == FORWARD or c == BACKWARD:
+                k = seg_k[i] + 1
+                if c == FORWARD:
+                    nx = seg_x[i] + k * seg_dx[i]
+                    ny = seg_y[i] + k * seg_dy[i]
+                else:
+                    nx = seg_x[i] - k * seg_dx[i]
+                    ny = seg_y[i] - k * seg_dy[i]
+                free = lo <= nx <= hi and lo <= ny <= hi
+                if free:
+                    for j in range(n):
+                        if j != i:
+                            dx = nx - xs[j]
+                            dy = ny - ys[j]
+                            if dx * dx + dy * dy < min_d2:
+                                free = False
+                                break
+                if free:
+                    seg_k[i] = k
+                    xs[i] = nx
+                    ys[i] = ny
+            elif c == LEFT:
+                seg_k[i] += 1
+                ths[i] = seg_th[i] + seg_k[i] * dtheta
+            elif c == RIGHT:
+                seg_k[i] += 1
+                ths[i] = seg_th[i] - seg_k[i] * dtheta
+
+    for i in range(n):
+        ri[i, R_FINAL] = decision[i]
+        for col in range(out_ri.shape[1]):
+            out_ri[i, col] = ri[i, col]
+        out_rf[i, F_X] = xs[i]
+        out_rf[i, F_Y] = ys[i]
+        out_rf[i, F_THETA] = ths[i]
+        out_rf[i, F_BELIEF] = belief[i]
+        out_rf[i, F_ALPHA] = alpha[i]
+        out_rf[i, F_BETA] = beta[i]
+    msg_count[0] = n_logged
+    return covered
+
+
+@njit(parallel=True, cache=True)
+def simulate_batch(white, x0, y0, th0, run_keys, ci, cf, phys, dims, layout, correct,
+                   out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
+                   ser_cov, ser_read, msg_log, msg_count, out_covered):
+    """prange over runs b: simulate_run on row b of every array (leading batch axis)."""
+    for b in prange(white.shape[0]):
+        out_covered[b] = simulate_run(
+            white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims, layout, correct[b],
+            out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
+            ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1],
+        )

@@ -1,0 +1,107 @@
+"""BatchResult -> the store tables of SPEC 10 (runs, robots, decisions, series) as polars frames."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import polars as pl
+
+from abm import kernel as K
+from abm.engine import BatchResult
+
+
+def group_label(feedback: bool, name: str) -> str:
+    return f"{'u+' if feedback else 'u-'}/{name}"
+
+
+def result_tables(res: BatchResult, *, run_ids: Sequence[str], config_hashes: Sequence[str], campaign: str,
+                  group: str | None = None, wall_s: float = float("nan")) -> dict[str, pl.DataFrame]:
+    sc = res.scenario
+    b, n = res.robot_int.shape[:2]
+    dt = sc.sim.dt_s
+    ri, rf = res.robot_int, res.robot_float
+    correct = sc.correct_decision
+    final = ri[..., K.R_FINAL]
+    first = ri[..., K.R_FIRST]
+    n_dec = ri[..., K.R_N_DEC]
+    ctrls = res.controllers
+    runs = pl.DataFrame({
+        "run_id": list(run_ids),
+        "campaign": [campaign] * b,
+        "seed": res.seeds.astype(np.int64),
+        "group": [group if group is not None else group_label(c.feedback, c.name) for c in ctrls],
+        "fill_ratio": np.full(b, sc.arena.fill_ratio),
+        "fill_ratio_true": np.full(b, sc.fill_ratio_true),
+        "n_robots": np.full(b, n, np.int32),
+        "tau": np.array([int(c.tau) for c in ctrls], np.int64),
+        "s": np.array([int(c.s) for c in ctrls], np.int64),
+        "d_mm": np.array([float(c.d_mm) for c in ctrls]),
+        "h": np.array([int(c.h) for c in ctrls], np.int64),
+        "alpha0": np.array([float(c.alpha0) for c in ctrls]),
+        "beta0": np.array([float(c.beta0) for c in ctrls]),
+        "p_c": np.array([float(c.p_c) for c in ctrls]),
+        "theta": np.array([float(c.theta) for c in ctrls]),
+        "feedback": [bool(c.feedback) for c in ctrls],
+        "duration_s": np.full(b, sc.n_steps * dt),
+        "fitness": res.fitness,
+        "robots_correct": (final == correct).sum(axis=1).astype(np.int32),
+        "all_first_correct": (first == correct).all(axis=1),
+        "n_flips": np.maximum(n_dec - 1, 0).sum(axis=1).astype(np.int64),
+        "config_hash": list(config_hashes),
+        "wall_s": np.full(b, wall_s),
+    })
+    rid = np.repeat(np.asarray(run_ids, dtype=object), n)
+
+    def _time(col):
+        steps = ri[..., col].reshape(-1)
+        return np.where(steps >= 0, steps * dt, np.nan)
+
+    robots = pl.DataFrame({
+        "run_id": rid.tolist(),
+        "robot": np.tile(np.arange(n, dtype=np.int32), b),
+        "final_decision": final.reshape(-1).astype(np.int8),
+        "first_decision": first.reshape(-1).astype(np.int8),
+        "n_decisions": n_dec.reshape(-1),
+        "first_decision_s": _time(K.R_FIRST_STEP),
+        "last_decision_s": _time(K.R_LAST_STEP),
+        "fitness": res.robot_fitness.reshape(-1),
+        "n_obs": ri[..., K.R_N_OBS].reshape(-1),
+        "msgs_sent": ri[..., K.R_SENT].reshape(-1),
+        "msgs_delivered": ri[..., K.R_DELIVERED].reshape(-1),
+        "msgs_dropped": ri[..., K.R_DROPPED].reshape(-1),
+        "msgs_consumed": ri[..., K.R_CONSUMED].reshape(-1),
+        "ca_steps": ri[..., K.R_CA_STEPS].reshape(-1),
+        "ca_longest_steps": ri[..., K.R_CA_LONGEST].reshape(-1),
+        "x_m": rf[..., K.F_X].reshape(-1),
+        "y_m": rf[..., K.F_Y].reshape(-1),
+        "theta_rad": rf[..., K.F_THETA].reshape(-1),
+    })
+    cap = res.dec_step.shape[-1]
+    valid = np.arange(cap)[None, None, :] < n_dec[..., None]
+    bi, ii, _ = np.nonzero(valid)
+    vals = res.dec_val[valid]
+    decisions = pl.DataFrame({
+        "run_id": np.asarray(run_ids, dtype=object)[bi].tolist() if len(bi) else [],
+        "robot": ii.astype(np.int32),
+        "t_s": res.dec_step[valid] * dt,
+        "decision": vals.astype(np.int8),
+        "correct": vals == correct,
+    }, schema={"run_id": pl.String, "robot": pl.Int32, "t_s": pl.Float64, "decision": pl.Int8, "correct": pl.Boolean})
+    tables = {"runs": runs, "robots": robots, "decisions": decisions}
+    if res.series_pose is not None:
+        r = res.series_pose.shape[1]
+        t_s = np.arange(r) * res.series_every_steps * dt
+        tables["series"] = pl.DataFrame({
+            "run_id": np.repeat(np.asarray(run_ids, dtype=object), r * n).tolist(),
+            "t_s": np.tile(np.repeat(t_s, n), b),
+            "robot": np.tile(np.arange(n, dtype=np.int32), b * r),
+            "x": res.series_pose[..., 0].reshape(-1),
+            "y": res.series_pose[..., 1].reshape(-1),
+            "theta_rad": res.series_pose[..., 2].reshape(-1),
+            "belief": res.series_belief.reshape(-1),
+            "state": res.series_state.reshape(-1),
+            "decision": res.series_decision.reshape(-1),
+            "tiles_covered": np.repeat(res.series_covered.reshape(-1), n).astype(np.int32),
+        })
+    return tables

@@ -1,0 +1,116 @@
+"""Input validation: every bad value fails before any simulation with a one-line ConfigError."""
+
+from __future__ import annotations
+
+import math
+
+from abm.config import ArenaConfig, CommsConfig, ControllerConfig, FitnessConfig, RecordConfig, RobotConfig, SimConfig
+from abm.errors import ConfigError
+
+PATTERNS = ("random",)
+HEADINGS = ("cardinal", "uniform")
+
+
+def _num(key, value, lo=None, hi=None, lo_open=False, hi_open=False, integer=False, allowed=None):
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if ok and integer:
+        ok = float(value).is_integer()
+    if ok and lo is not None:
+        ok = value > lo if lo_open else value >= lo
+    if ok and hi is not None:
+        ok = value < hi if hi_open else value <= hi
+    if not ok:
+        if allowed is None:
+            left = "(" if lo_open else "["
+            right = ")" if hi_open else "]"
+            lo_s = "-inf" if lo is None else f"{lo:g}"
+            hi_s = "inf" if hi is None else f"{hi:g}"
+            allowed = f"{'an integer' if integer else 'a number'} in {left}{lo_s}, {hi_s}{right}"
+        raise ConfigError(key, value, f"must be {allowed}")
+
+
+def check_arena(a: ArenaConfig, robot: RobotConfig) -> None:
+    _num("arena.size_m", a.size_m, 0, lo_open=True)
+    _num("arena.tiles", a.tiles, 1, integer=True)
+    _num("arena.fill_ratio", a.fill_ratio, 0, 1)
+    if a.pattern not in PATTERNS:
+        raise ConfigError("arena.pattern", a.pattern, f"must be one of {list(PATTERNS)}")
+    _num("arena.margin_m", a.margin_m, robot.radius_m, a.size_m / 2, hi_open=True,
+         allowed=f"in [robot.radius_m={robot.radius_m:g}, arena.size_m/2={a.size_m / 2:g})")
+    _num("arena.colour_flip_prob", a.colour_flip_prob, 0, 1)
+
+
+def check_robot(r: RobotConfig) -> None:
+    _num("robot.n", r.n, 1, integer=True)
+    _num("robot.radius_m", r.radius_m, 0, lo_open=True)
+    _num("robot.speed_mps", r.speed_mps, 0, lo_open=True)
+    _num("robot.track_m", r.track_m, 0, lo_open=True)
+    _num("robot.sensor_range_mm", r.sensor_range_mm, 0, lo_open=True)
+    _num("robot.sensor_noise_mm", r.sensor_noise_mm, 0)
+    _num("robot.max_placement_draws", r.max_placement_draws, 1, integer=True)
+    if r.heading not in HEADINGS:
+        raise ConfigError("robot.heading", r.heading, f"must be one of {list(HEADINGS)}")
+
+
+def check_controller(c: ControllerConfig, robot: RobotConfig, prefix: str = "controller") -> None:
+    _num(f"{prefix}.tau", c.tau, 1, integer=True)
+    _num(f"{prefix}.s", c.s, 1, integer=True)
+    _num(f"{prefix}.d_mm", c.d_mm, 0, robot.sensor_range_mm, lo_open=True, hi_open=True,
+         allowed=f"in (0, robot.sensor_range_mm={robot.sensor_range_mm:g})")
+    _num(f"{prefix}.h", c.h, 0, integer=True)
+    _num(f"{prefix}.alpha0", c.alpha0, 0)
+    _num(f"{prefix}.beta0", c.beta0, 0)
+    _num(f"{prefix}.p_c", c.p_c, 0.5, 1, lo_open=True, hi_open=True)
+    _num(f"{prefix}.theta", c.theta, 0, 1, lo_open=True, hi_open=True)
+    if not isinstance(c.feedback, bool):
+        raise ConfigError(f"{prefix}.feedback", c.feedback, "must be true (u+) or false (u-)")
+    _num(f"{prefix}.turn_steps_max", c.turn_steps_max, 1, integer=True)
+    _num(f"{prefix}.pause_steps", c.pause_steps, 0, integer=True)
+
+
+def check_comms(c: CommsConfig) -> None:
+    _num("comms.latency_steps", c.latency_steps, 1, integer=True)
+    if c.range_m is not None:
+        _num("comms.range_m", c.range_m, 0, lo_open=True, allowed="null (unlimited) or a number > 0")
+    _num("comms.drop_prob", c.drop_prob, 0, 1)
+
+
+def check_sim(s: SimConfig) -> None:
+    _num("sim.dt_s", s.dt_s, 0, lo_open=True)
+    _num("sim.duration_s", s.duration_s, 0, lo_open=True)
+    _num("sim.decisions_capacity", s.decisions_capacity, 1, integer=True)
+    _num("sim.batch_size", s.batch_size, 1, integer=True)
+    if s.threads is not None:
+        _num("sim.threads", s.threads, 1, integer=True, allowed="null (all cores) or an integer >= 1")
+
+
+def check_fitness(f: FitnessConfig) -> None:
+    if f.penalty_s is not None:
+        _num("fitness.penalty_s", f.penalty_s, 0, lo_open=True, allowed="null or a number > 0")
+    _num("fitness.penalty_base_s", f.penalty_base_s, 0)
+    _num("fitness.penalty_per_robot_s", f.penalty_per_robot_s, 0)
+    _num("fitness.gamma", f.gamma, 0)
+
+
+def check_record(r: RecordConfig) -> None:
+    if r.series_every_s is not None:
+        _num("record.series_every_s", r.series_every_s, 0, lo_open=True, allowed="null or a number > 0")
+    _num("record.rrd_every_steps", r.rrd_every_steps, 1, integer=True)
+
+
+def check_seeds(seed, n_seeds) -> None:
+    _num("seed", seed, 0, 2**62, integer=True)
+    _num("n_seeds", n_seeds, 1, integer=True)
+
+
+def check_scenario(cfg) -> None:
+    """All groups of a run-like config (arena, robot, comms, sim, fitness; controller if present)."""
+    check_robot(cfg.robot)
+    check_arena(cfg.arena, cfg.robot)
+    check_comms(cfg.comms)
+    check_sim(cfg.sim)
+    check_fitness(cfg.fitness)
+    if getattr(cfg, "controller", None) is not None:
+        check_controller(cfg.controller, cfg.robot)
+    if getattr(cfg, "record", None) is not None:
+        check_record(cfg.record)
