@@ -63,6 +63,15 @@ def check(cfg, controllers: Sequence[ControllerConfig] | None = None) -> None:
         validate.check_controller(c, cfg.robot, prefix="controller" if len(controllers) == 1 else f"controllers[{i}]")
 
 
+def check_placements(cfg, seeds: Sequence[int]) -> None:
+    """Draw every seed's initial poses now, so an impossible swarm fails before any run."""
+    from abm.scenario import initial_poses
+
+    sc = Scenario.from_config(cfg)
+    for s in seeds:
+        initial_poses(sc, int(s))
+
+
 def simulate_config(cfg, seeds: Sequence[int], controllers: Sequence[ControllerConfig] | None = None, *,
                     series_every_s: float | None = None, record_readings: bool = False,
                     msg_capacity: int = 0, threads: int | None = None) -> BatchResult:

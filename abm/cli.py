@@ -48,6 +48,25 @@ def check_group_choices(args: list[str]) -> str | None:
     return None
 
 
+def check_composes(verb: str, args: list[str]) -> str | None:
+    """Compose the config once (single runs only) so a bad override or a type error gets one line."""
+    if any(a in ("-m", "--multirun") or a.startswith("-") for a in args):
+        return None
+    overrides = [a for a in args if not a.lstrip("+~").startswith("hydra")]
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    try:
+        with initialize_config_dir(config_dir=str(conf_dir()), version_base=None):
+            OmegaConf.to_object(compose(config_name=verb, overrides=overrides))
+    except Exception as exc:  # Hydra/OmegaConf report several lines; keep the first, which names the key
+        text = str(exc) if exc.__cause__ is None else f"{exc}\n{exc.__cause__}"
+        lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+        keep = [ln for ln in lines if not ln.startswith(("object_type", "reference_type", "Set the environment"))]
+        return "; ".join(keep[:3]) or type(exc).__name__
+    return None
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = list(sys.argv if argv is None else argv)
     if len(argv) < 2 or argv[1] not in VERBS:
@@ -62,8 +81,12 @@ def main(argv: list[str] | None = None) -> None:
     if err:
         print(f"abm {verb}: error: {err}", file=sys.stderr)
         sys.exit(2)
+    module = importlib.import_module(VERBS[verb])  # registers its schemas
+    err = check_composes(verb, argv[2:])
+    if err:
+        print(f"abm {verb}: error: {err}", file=sys.stderr)
+        sys.exit(2)
     sys.argv = [f"abm {verb}"] + argv[2:]
-    module = importlib.import_module(VERBS[verb])
     module.main()
 
 

@@ -55,7 +55,7 @@ def result_tables(res: BatchResult, *, run_ids: Sequence[str], config_hashes: Se
 
     def _time(col):
         steps = ri[..., col].reshape(-1)
-        return np.where(steps >= 0, steps * dt, np.nan)
+        return pl.Series(np.where(steps >= 0, steps * dt, np.nan)).fill_nan(None)  # null: never decided
 
     robots = pl.DataFrame({
         "run_id": rid.tolist(),

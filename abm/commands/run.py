@@ -1,0 +1,73 @@
+"""`abm run`: n_seeds simulations of one config, batched, into the results store, with a summary."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import hydra
+import polars as pl
+from tqdm import tqdm
+
+from abm import api, hydra_conf, store
+from abm.config import RunConfig
+from abm.errors import ConfigError
+from abm.summary import format_summary, run_summary
+
+hydra_conf.register()
+
+RUN_TABLES = ("runs", "robots", "decisions", "series")
+
+
+def prepare(cfg: RunConfig) -> list[int]:
+    """Validate everything (config, seeds, placements, store) before anything runs or is written."""
+    from abm import validate
+
+    validate.check_seeds(cfg.seed, cfg.n_seeds)
+    store.check_campaign(cfg.campaign)
+    seeds = list(range(int(cfg.seed), int(cfg.seed) + int(cfg.n_seeds)))
+    api.check(cfg, [cfg.controller])
+    api.check_placements(cfg, seeds)
+    for table in RUN_TABLES:
+        if store.table_dir(cfg.store.root, table).exists():
+            store.check_schema(cfg.store.root, table)
+    return seeds
+
+
+def run(cfg: RunConfig) -> dict:
+    seeds = prepare(cfg)
+    store.check_writable(cfg.store.root)
+    t0 = time.perf_counter()
+    collected: dict[str, list[pl.DataFrame]] = {}
+    bs = int(cfg.sim.batch_size)
+    label = f"{cfg.controller.name} {'u+' if cfg.controller.feedback else 'u-'} f={cfg.arena.fill_ratio:g}"
+    with tqdm(total=len(seeds), unit="run", desc=label, disable=not cfg.progress, file=sys.stderr) as bar:
+        for i in range(0, len(seeds), bs):
+            chunk = seeds[i:i + bs]
+            tables = api.run_batch(cfg, chunk, series_every_s=cfg.record.series_every_s)
+            store.write_tables(cfg.store.root, cfg.campaign, tables)
+            for k, v in tables.items():
+                collected.setdefault(k, []).append(v)
+            bar.update(len(chunk))
+    wall = time.perf_counter() - t0
+    runs = pl.concat(collected["runs"])
+    robots = pl.concat(collected["robots"])
+    summary = run_summary(runs, robots)
+    print(format_summary(summary, wall))
+    print(f"store: {cfg.store.root} (campaign={cfg.campaign})")
+    if cfg.record.rrd:
+        from abm import replay
+
+        for path in replay.record_runs(cfg, seeds[: cfg.record.rrd_max_runs]):
+            print(f"replay: {path}")
+    summary["wall_s"] = wall
+    return summary
+
+
+@hydra.main(version_base=None, config_path=hydra_conf.CONF_DIR, config_name="run")
+def main(cfg) -> None:
+    try:
+        run(hydra_conf.to_object(cfg))
+    except (ConfigError, store.StoreError) as exc:
+        print(f"abm run: error: {exc}", file=sys.stderr)
+        sys.exit(2)
