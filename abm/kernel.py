@@ -57,8 +57,11 @@ N_M = 5
 
 
 @njit(cache=True)
-def _front_may_trigger(i, x, y, xs, ys, n, size_m, radius_m, front_off_m, noise_mm, d_mm):
-    """False only if no front sensor of robot i can possibly read below d (conservative bound)."""
+def _front_may_trigger(i, x, y, xs, ys, n, size_m, radius_m, front_off_m, noise_mm, d_mm, range_mm):
+    """False only if no front sensor of robot i can possibly read below d (conservative bound).
+
+    A reading is min(ray, range) + noise with |noise| <= noise_mm * Z_MAX; the ray is at least the
+    centre's clearance minus the sensor offset."""
     lb = min(min(x, y), min(size_m - x, size_m - y))
     nearest2 = math.inf
     for j in range(n):
@@ -70,7 +73,7 @@ def _front_may_trigger(i, x, y, xs, ys, n, size_m, radius_m, front_off_m, noise_
                 nearest2 = d2
     if nearest2 < math.inf:
         lb = min(lb, math.sqrt(nearest2) - radius_m)
-    lb_mm = (lb - front_off_m) * 1000.0 - noise_mm * rng.Z_MAX - 1e-6
+    lb_mm = min((lb - front_off_m) * 1000.0, range_mm) - noise_mm * rng.Z_MAX - 1e-6
     return lb_mm < d_mm
 
 
@@ -246,7 +249,8 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
             new_cmd = cmd[i]
             if st == RW:
                 near = False
-                if _front_may_trigger(i, xs[i], ys[i], xs, ys, n, size_m, radius_m, front_off, noise_mm, d_mm):
+                if _front_may_trigger(i, xs[i], ys[i], xs, ys, n, size_m, radius_m, front_off, noise_mm, d_mm,
+                                      phys[P_RANGE_MM]):
                     c = math.cos(ths[i])
                     s = math.sin(ths[i])
                     sk = rng.step_key(noise_key[i], t)

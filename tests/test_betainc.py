@@ -1,0 +1,29 @@
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.special import betainc as scipy_betainc
+
+from abm.betainc import betainc
+
+
+@settings(max_examples=400, deadline=None)
+@given(a=st.floats(1e-3, 5e4), b=st.floats(1e-3, 5e4), x=st.floats(0.0, 1.0))
+def test_matches_scipy(a, b, x):
+    assert abs(betainc(a, b, x) - scipy_betainc(a, b, x)) <= 1e-10
+
+
+@pytest.mark.parametrize("a,b", [(3000, 3100), (20000, 20500), (15000, 14999), (1, 40000), (40000, 1), (0.5, 0.5)])
+def test_matches_scipy_at_theta(a, b):
+    for x in (0.5, 0.4999, 0.25):
+        assert abs(betainc(a, b, x) - scipy_betainc(a, b, x)) <= 1e-10
+
+
+def test_degenerate_priors():
+    # alpha > 0, beta = 0 -> p = 0 ; alpha = 0, beta > 0 -> p = 1 (both as scipy's limits)
+    assert betainc(3.0, 0.0, 0.5) == 0.0 == scipy_betainc(3.0, 0.0, 0.5)
+    assert betainc(0.0, 2.0, 0.5) == 1.0 == scipy_betainc(0.0, 2.0, 0.5)
+    # alpha = beta = 0: undefined in scipy; ours gives 0.5, which passes no threshold p_c > 0.5
+    assert np.isnan(scipy_betainc(0.0, 0.0, 0.5))
+    p = betainc(0.0, 0.0, 0.5)
+    assert not (p > 0.5 or 1 - p > 0.5)
