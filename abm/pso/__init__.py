@@ -1,0 +1,1 @@
+"""Particle Swarm Optimization of the controller parameters (SPEC 8): core, checkpoint, history, figure."""

@@ -1,0 +1,27 @@
+defaults:
+  - pso_schema
+  - _self_
+
+# exactly the paper's procedure (SPEC 8): 15 particles x 10 evaluations x 75 iterations, seeds
+# 0..9 for every particle and iteration (common random numbers), global best replaced only when
+# 1 % better, personal bests never re-evaluated (and copied, not aliased as in the original)
+name: chiu2023
+n_particles: 15
+n_evals: 10
+n_iterations: 75
+topology: global
+w: -0.1832
+w_p: 0.5287
+w_n: 3.1913
+v_clamp: 0.15
+gbest_margin: 0.01
+reevaluate_pbest: false
+seeds: common
+seed_start: 0
+bounds: paper
+lower: null
+upper: null
+init_particle: [282.0, 564.0, 50.0, 0.0]
+n_validate_candidates: 1
+n_validation_seeds: 100
+validation_seed_start: 1000000
