@@ -7,8 +7,9 @@ with contact blocking. Poses inside a motion segment are computed from the segme
 number of executed moves, never accumulated.
 
 Sensing is skipped where its outcome is already fixed: in RW a robot whose nearest obstacle is
-farther than d plus the largest possible noise cannot read < d on a front sensor, and no state
-other than RW and CA reads sensors at all. Noise is counter-based (abm.rng), so skipping shifts
+farther than d plus the largest possible noise cannot read < d on a front sensor, a front reading
+whose exact value is farther than that noise bound from d needs no noise draw, and no state other
+than RW and CA reads sensors at all. Noise is counter-based (abm.rng), so skipping shifts
 no stream. The plain-Python reference in tests/reference.py steps every sensor every RW/CA step;
 the two must agree exactly.
 
@@ -57,24 +58,33 @@ N_M = 5
 
 
 @njit(cache=True)
-def _front_may_trigger(i, x, y, xs, ys, n, size_m, radius_m, front_off_m, noise_mm, d_mm, range_mm):
-    """False only if no front sensor of robot i can possibly read below d (conservative bound).
-
-    A reading is min(ray, range) + noise with |noise| <= noise_mm * Z_MAX; the ray is at least the
-    centre's clearance minus the sensor offset."""
-    lb = min(min(x, y), min(size_m - x, size_m - y))
-    nearest2 = math.inf
+def _front_clear(i, x, y, xs, ys, n, size_m, clear_m, clear_robot2):
+    """True if robot i's centre is farther than clear_m from every wall and its squared distance to
+    every other centre exceeds clear_robot2: then no front sensor can read below d (see simulate_run)."""
+    if x < clear_m or y < clear_m or size_m - x < clear_m or size_m - y < clear_m:
+        return False
     for j in range(n):
         if j != i:
             dx = x - xs[j]
             dy = y - ys[j]
-            d2 = dx * dx + dy * dy
-            if d2 < nearest2:
-                nearest2 = d2
-    if nearest2 < math.inf:
-        lb = min(lb, math.sqrt(nearest2) - radius_m)
-    lb_mm = min((lb - front_off_m) * 1000.0, range_mm) - noise_mm * rng.Z_MAX - 1e-6
-    return lb_mm < d_mm
+            if dx * dx + dy * dy <= clear_robot2:
+                return False
+    return True
+
+
+@njit(cache=True)
+def _front_below_d(layout, i, x, y, c, s, xs, ys, phys, step_k, d_mm, band_mm):
+    """Does any of sensors 0..3 read < d? Noise is drawn only where it can change the answer:
+    a reading is exact + noise with |noise| <= band_mm."""
+    for k in range(4):
+        e = exact_reading_mm(layout, k, x, y, c, s, phys[P_SIZE], xs, ys, i, phys[P_RADIUS], phys[P_RANGE_MM])
+        if e - band_mm >= d_mm:
+            continue
+        if e + band_mm < d_mm:
+            return True
+        if noisy_reading_mm(e, phys[P_NOISE_MM], rng.sensor_normal(step_k, k), phys[P_RANGE_MM]) < d_mm:
+            return True
+    return False
 
 
 @njit(cache=True)
@@ -137,6 +147,13 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
     front_off = phys[P_FRONT_OFF]
     lo = radius_m
     hi = size_m - radius_m
+    # Sensing skip (SPEC 7): a front reading is min(ray, range) + noise, |noise| <= band; the ray is at
+    # least the centre's clearance minus the sensor offset. If range - band >= d and the clearance
+    # exceeds d + band + offset, no front sensor can read < d and none is computed.
+    band_mm = noise_mm * rng.Z_MAX + 1e-6
+    can_skip = phys[P_RANGE_MM] - band_mm >= d_mm
+    clear_m = (d_mm + band_mm) / 1000.0 + front_off + 1e-9
+    clear_robot2 = (clear_m + radius_m) * (clear_m + radius_m)
     min_d2 = 4.0 * radius_m * radius_m
     comm_r2 = comm_range * comm_range
 
@@ -144,6 +161,14 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
     xs = x0.copy()
     ys = y0.copy()
     ths = th0.copy()
+    cos_th = np.cos(th0)
+    sin_th = np.sin(th0)
+    for i in range(n):
+        cos_th[i] = math.cos(ths[i])
+        sin_th[i] = math.sin(ths[i])
+    phase = np.zeros(n, np.int64)  # (t + i) % tau, kept incrementally
+    for i in range(n):
+        phase[i] = i % tau
     cmd = np.zeros(n, np.int64)
     seg_x = x0.copy()
     seg_y = y0.copy()
@@ -249,19 +274,13 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
             new_cmd = cmd[i]
             if st == RW:
                 near = False
-                if _front_may_trigger(i, xs[i], ys[i], xs, ys, n, size_m, radius_m, front_off, noise_mm, d_mm,
-                                      phys[P_RANGE_MM]):
-                    c = math.cos(ths[i])
-                    s = math.sin(ths[i])
-                    sk = rng.step_key(noise_key[i], t)
-                    for k in range(4):
-                        if _read(layout, k, i, xs[i], ys[i], c, s, xs, ys, phys, sk) < d_mm:
-                            near = True
-                            break
+                if not (can_skip and _front_clear(i, xs[i], ys[i], xs, ys, n, size_m, clear_m, clear_robot2)):
+                    near = _front_below_d(layout, i, xs[i], ys[i], cos_th[i], sin_th[i], xs, ys, phys,
+                                          rng.step_key(noise_key[i], t), d_mm, band_mm)
                 if near:
                     fsm[i] = CA
                 else:
-                    if (t + i) % tau == 0:
+                    if phase[i] == 0:
                         fsm[i] = PAUSE
                         pause_ctr[i] = pause_steps
                     if fwd[i] > 0:
@@ -280,11 +299,9 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                             turn_cmd[i] = RIGHT
                         draws[i] += 1
             elif st == CA:
-                c = math.cos(ths[i])
-                s = math.sin(ths[i])
                 sk = rng.step_key(noise_key[i], t)
                 for k in range(layout.shape[0]):
-                    readings[k] = _read(layout, k, i, xs[i], ys[i], c, s, xs, ys, phys, sk)
+                    readings[k] = _read(layout, k, i, xs[i], ys[i], cos_th[i], sin_th[i], xs, ys, phys, sk)
                 if readings[0] > d_mm and readings[1] > d_mm and readings[2] > d_mm and readings[3] > d_mm:
                     fsm[i] = RW
                 else:
@@ -378,9 +395,12 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                 seg_x[i] = xs[i]
                 seg_y[i] = ys[i]
                 seg_th[i] = ths[i]
-                seg_dx[i] = step_m * math.cos(ths[i])
-                seg_dy[i] = step_m * math.sin(ths[i])
+                seg_dx[i] = step_m * cos_th[i]
+                seg_dy[i] = step_m * sin_th[i]
                 seg_k[i] = 0
+            phase[i] += 1
+            if phase[i] == tau:
+                phase[i] = 0
 
         # -- (3) moves in index order; a blocked translation does not happen
         for i in range(n):
@@ -406,12 +426,14 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                     seg_k[i] = k
                     xs[i] = nx
                     ys[i] = ny
-            elif c == LEFT:
+            elif c == LEFT or c == RIGHT:
                 seg_k[i] += 1
-                ths[i] = seg_th[i] + seg_k[i] * dtheta
-            elif c == RIGHT:
-                seg_k[i] += 1
-                ths[i] = seg_th[i] - seg_k[i] * dtheta
+                if c == LEFT:
+                    ths[i] = seg_th[i] + seg_k[i] * dtheta
+                else:
+                    ths[i] = seg_th[i] - seg_k[i] * dtheta
+                cos_th[i] = math.cos(ths[i])
+                sin_th[i] = math.sin(ths[i])
 
     for i in range(n):
         ri[i, R_FINAL] = decision[i]

@@ -1,0 +1,135 @@
+"""Benchmarks behind the speed claims: kernel single-threaded, batched on all cores, the plain-Python
+reference, and a second process's start-up with the numba cache warm. Ratios within one run are the
+figures to trust on shared machines."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numba
+
+from abm import api
+from abm.config import ControllerConfig, RunConfig
+from abm.engine import simulate
+from abm.scenario import Scenario
+
+PRESETS = {
+    "empirical": ControllerConfig(),
+    "optimized_u_minus": ControllerConfig(name="optimized_u_minus", tau=56, s=178, d_mm=29.0, h=17),
+    "optimized_u_plus": ControllerConfig(name="optimized_u_plus", tau=57, s=912, d_mm=51.0, h=10, feedback=True),
+}
+
+_STARTUP = (
+    "import time; t0 = time.perf_counter(); from abm.config import RunConfig; from abm import api; "
+    "c = RunConfig(); c.sim.duration_s = 1.0; api.simulate_config(c, [0]); print(time.perf_counter() - t0)"
+)
+
+
+def _time(fn, repeat: int = 1) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _reference_module():
+    tests = Path(__file__).resolve().parent.parent / "tests"
+    if not (tests / "reference.py").exists():
+        return None
+    sys.path.insert(0, str(tests))
+    import reference  # noqa: PLC0415
+
+    return reference
+
+
+def bench_kernel(cfg: RunConfig, ctrl: ControllerConfig, n_runs: int, ref_duration_s: float) -> dict:
+    sc = Scenario.from_config(cfg)
+    n, steps = sc.robot.n, sc.n_steps
+    cores = numba.config.NUMBA_NUM_THREADS
+    simulate(sc, ctrl, [0], threads=1)  # compile / load cache
+    single = _time(lambda: simulate(sc, ctrl, list(range(n_runs)), threads=1))
+    n_batch = n_runs * cores
+    batched = _time(lambda: simulate(sc, ctrl, list(range(n_batch)), threads=cores))
+    row = {
+        "preset": ctrl.name, "robots": n, "steps": steps, "cores": cores,
+        "s_per_run_1thread": single / n_runs,
+        "robot_steps_per_s_1thread": n * steps * n_runs / single,
+        "s_per_run_batched": batched / n_batch,
+        "robot_steps_per_s_batched": n * steps * n_batch / batched,
+        "batch_scaling": (single / n_runs) / (batched / n_batch),
+    }
+    ref = _reference_module()
+    if ref is not None and ref_duration_s > 0:
+        short = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, duration_s=ref_duration_s))
+        ssc = Scenario.from_config(short)
+        t_ref = _time(lambda: ref.ReferenceRun(ssc, ctrl, 0).run(ssc.n_steps))
+        row["reference_robot_steps_per_s"] = n * ssc.n_steps / t_ref
+        row["kernel_vs_reference"] = row["robot_steps_per_s_1thread"] / row["reference_robot_steps_per_s"]
+    return row
+
+
+def bench_startup(repeat: int = 3) -> float:
+    """Seconds for a fresh process to import abm and finish a 1 s run (numba cache already on disk)."""
+    subprocess.run([sys.executable, "-c", _STARTUP], check=True, capture_output=True)  # fill the cache
+    times = []
+    for _ in range(repeat):
+        out = subprocess.run([sys.executable, "-c", _STARTUP], check=True, capture_output=True, text=True)
+        times.append(float(out.stdout.strip().splitlines()[-1]))
+    return min(times)
+
+
+def format_table(rows: list[dict], startup_s: float) -> str:
+    head = (f"{'preset':<20} {'s/run 1T':>9} {'Mrs/s 1T':>9} {'s/run all':>10} {'Mrs/s all':>10} "
+            f"{'scaling':>8} {'ref Mrs/s':>10} {'kernel/ref':>11}")
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        lines.append(
+            f"{r['preset']:<20} {r['s_per_run_1thread']:>9.3f} {r['robot_steps_per_s_1thread'] / 1e6:>9.2f} "
+            f"{r['s_per_run_batched']:>10.3f} {r['robot_steps_per_s_batched'] / 1e6:>10.2f} "
+            f"{r['batch_scaling']:>7.2f}x {r.get('reference_robot_steps_per_s', float('nan')) / 1e6:>10.4f} "
+            f"{r.get('kernel_vs_reference', float('nan')):>10.0f}x")
+    lines.append(f"second-process start-up with warm numba cache: {startup_s:.2f} s "
+                 f"(cores: {numba.config.NUMBA_NUM_THREADS}; Mrs/s = million robot-steps per second)")
+    return "\n".join(lines)
+
+
+def write_json(out_dir: str, payload: dict) -> Path:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    path = out / f"bench-{stamp}.json"
+    for target in (path, out / "latest.json"):
+        tmp = target.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(payload, indent=2))
+        os.replace(tmp, target)
+    return path
+
+
+def run_bench(cfg, presets: list[str], n_runs: int, ref_duration_s: float, out_dir: str, progress=print) -> dict:
+    rows = []
+    for name in presets:
+        progress(f"bench: {name} ...")
+        rows.append(bench_kernel(cfg, PRESETS[name], n_runs, ref_duration_s))
+    startup = bench_startup()
+    payload = {
+        "machine": {"python": platform.python_version(), "cpu": platform.processor() or platform.machine(),
+                    "cores": os.cpu_count(), "numba_threads": numba.config.NUMBA_NUM_THREADS,
+                    "numba": numba.__version__},
+        "duration_s": cfg.sim.duration_s, "kernel": rows, "startup_s": startup,
+    }
+    payload["table"] = format_table(rows, startup)
+    payload["path"] = str(write_json(out_dir, payload))
+    return payload
+
+
+def validated(cfg) -> None:
+    api.check(cfg)
