@@ -1,7 +1,9 @@
 """Evaluation statistics over the results store (SPEC 9): one row per cell (group x fill ratio).
 
-Everything here reads the store through `abm.store.scan` (polars lazy queries) and nothing else,
-so the CLI (`abm evaluate`) and the notebook compute the same numbers. A group label is
+Everything here reads the store through `abm.store.scan` and nothing else, so the CLI
+(`abm evaluate`) and the notebook compute the same numbers. Polars lazy queries select, join,
+de-duplicate and sort; the final reductions run in numpy over rows in a fixed order, so results
+are bit-for-bit reproducible (polars' threaded group-by sums are not). A group label is
 "<feedback>/<controller>", e.g. "u-/optimized_u_minus"; within one feedback mode and fill ratio,
 every group other than "<feedback>/empirical" is compared against that empirical baseline.
 Bootstrap intervals use an explicit numpy Generator seeded from (seed, cell), so a summary is a
@@ -21,6 +23,7 @@ import numpy as np
 import polars as pl
 from scipy.stats import mannwhitneyu
 
+from abm import fitness as _fitness
 from abm import store
 from abm.config import DT_S, ArenaConfig, FitnessConfig
 
@@ -52,9 +55,7 @@ def split_group(label: str) -> tuple[str, str]:
 
 def penalty_s(fitness: FitnessConfig, n_robots: int) -> float:
     """The wrong-decision penalty P of SPEC 6 (3600 + 100 n in chiu2023)."""
-    if fitness.penalty_s is not None:
-        return float(fitness.penalty_s)
-    return float(fitness.penalty_base_s + fitness.penalty_per_robot_s * n_robots)
+    return _fitness.penalty_s(fitness.penalty_s, fitness.penalty_base_s, fitness.penalty_per_robot_s, n_robots)
 
 
 def worst_fitness(root, campaign: str, fitness: FitnessConfig | None = None) -> float:
@@ -77,8 +78,16 @@ def _filter_ids(lf: pl.LazyFrame, run_ids) -> pl.LazyFrame:
 
 
 def runs(root, campaign: str, run_ids=None) -> pl.LazyFrame:
-    """The campaign's `runs` rows (optionally only `run_ids`)."""
-    return _filter_ids(store.scan(root, "runs", campaign), run_ids)
+    """The campaign's `runs` rows (optionally only `run_ids`), one per run id."""
+    return _filter_ids(store.scan(root, "runs", campaign), run_ids).unique(
+        subset=["run_id"], keep="first", maintain_order=True)
+
+
+def robots(root, campaign: str, run_ids=None) -> pl.LazyFrame:
+    """The campaign's `robots` rows, one per (run id, robot): a writer killed between its tables
+    and its `runs` part leaves rows that the rerun of that run writes again (identical)."""
+    return _filter_ids(store.scan(root, "robots", campaign), run_ids).unique(
+        subset=["run_id", "robot"], keep="first", maintain_order=True)
 
 
 def _sort_key(group: str) -> tuple:
@@ -95,43 +104,71 @@ def sort_cells(df: pl.DataFrame) -> pl.DataFrame:
     return df.join(rank, on="group").sort(["fill_ratio", "_rank"]).drop("_rank")
 
 
+def _nanstat(fn, x: np.ndarray) -> float:
+    return float(fn(x)) if len(x) else math.nan
+
+
+def _sd(x: np.ndarray) -> float:
+    return float(np.std(x, ddof=1)) if len(x) > 1 else math.nan
+
+
 def cell_statistics(root, campaign: str, *, dt_s: float = DT_S, run_ids=None) -> pl.DataFrame:
-    """Per cell: counts, median / mean fitness, accuracy, first-decision and CA statistics."""
+    """Per cell: counts, median / mean fitness, accuracy, first-decision and CA statistics.
+
+    Polars selects, joins and sorts; the reductions run in numpy over rows in a fixed order, so a
+    summary is bit-for-bit the same on every call (polars' threaded group-by sums are not)."""
     lf_runs = runs(root, campaign, run_ids)
-    per_run = lf_runs.group_by(CELL).agg(
-        n_runs=pl.len(),
-        median_fitness=pl.col("fitness").median(),
-        mean_fitness=pl.col("fitness").mean(),
-        sd_fitness=pl.col("fitness").std(ddof=1),
-        accuracy=pl.col("robots_correct").sum() / pl.col("n_robots").sum(),
-        all_first_correct_share=pl.col("all_first_correct").cast(pl.Float64).mean(),
-        n_flips_mean=pl.col("n_flips").cast(pl.Float64).mean(),
-        duration_s=pl.col("duration_s").max(),
-        n_configs=pl.struct("tau", "s", "d_mm", "h", "feedback", "duration_s", "n_robots").n_unique(),
+    run_rows = lf_runs.sort([*CELL, "seed", "run_id"]).collect()
+    robot_rows = (
+        robots(root, campaign, run_ids)
+        .join(lf_runs.select("run_id", "seed", *CELL), on="run_id", how="inner")
+        .sort([*CELL, "seed", "run_id", "robot"])
+        .collect()
     )
-    robots = _filter_ids(store.scan(root, "robots", campaign), run_ids).join(
-        lf_runs.select("run_id", *CELL), on="run_id", how="inner"
-    )
-    decided = (pl.col("first_decision") >= 0) & pl.col("first_decision_s").is_not_null() & pl.col(
-        "first_decision_s"
-    ).is_not_nan()
-    per_robot = robots.group_by(CELL).agg(
-        n_robot_rows=pl.len(),
-        decided_share=decided.cast(pl.Float64).mean(),
-        first_decision_s_median=pl.col("first_decision_s").filter(decided).median(),
-        first_decision_s_mean=pl.col("first_decision_s").filter(decided).mean(),
-        ca_time_s_mean=(pl.col("ca_steps").cast(pl.Float64) * dt_s).mean(),
-        ca_longest_s_max=(pl.col("ca_longest_steps").cast(pl.Float64) * dt_s).max(),
-    )
-    out = per_run.join(per_robot, on=CELL, how="left").collect()
-    mixed = out.filter(pl.col("n_configs") > 1)
-    if mixed.height:
+    by_cell = robot_rows.partition_by(CELL, as_dict=True, maintain_order=True)
+    rows, mixed = [], []
+    for key, r in run_rows.partition_by(CELL, as_dict=True, maintain_order=True).items():
+        fit = r["fitness"].to_numpy()
+        configs = r.select("tau", "s", "d_mm", "h", "feedback", "duration_s", "n_robots").unique().height
+        if configs > 1:
+            mixed.append(key)
+        row = dict(
+            group=key[0], fill_ratio=key[1], n_runs=r.height,
+            median_fitness=float(np.median(fit)), mean_fitness=float(np.mean(fit)), sd_fitness=_sd(fit),
+            accuracy=float(r["robots_correct"].sum() / r["n_robots"].sum()),
+            all_first_correct_share=float(np.mean(r["all_first_correct"].to_numpy())),
+            n_flips_mean=float(np.mean(r["n_flips"].to_numpy())),
+            duration_s=float(r["duration_s"].max()),
+        )
+        rb = by_cell.get(key)
+        if rb is None:
+            rb = robot_rows.clear()
+        first = rb["first_decision_s"].fill_null(math.nan).to_numpy()
+        decided = (rb["first_decision"].to_numpy() >= 0) & np.isfinite(first)
+        ca = rb["ca_steps"].to_numpy().astype(float) * dt_s
+        ca_long = rb["ca_longest_steps"].to_numpy().astype(float) * dt_s
+        row.update(
+            n_robot_rows=rb.height,
+            decided_share=_nanstat(np.mean, decided.astype(float)),
+            first_decision_s_median=_nanstat(np.median, first[decided]),
+            first_decision_s_mean=_nanstat(np.mean, first[decided]),
+            ca_time_s_mean=_nanstat(np.mean, ca),
+            ca_longest_s_max=_nanstat(np.max, ca_long),
+        )
+        rows.append(row)
+    if mixed:
         warnings.warn(
-            f"campaign {campaign!r}: cells {mixed.select(CELL).rows()} mix runs of different configs "
+            f"campaign {campaign!r}: cells {mixed} mix runs of different configs "
             "(controller parameters, duration or swarm size); use one campaign per grid",
             stacklevel=2,
         )
-    return sort_cells(out.drop("n_configs"))
+    schema = {"group": pl.String, "fill_ratio": pl.Float64, "n_runs": pl.Int64, "n_robot_rows": pl.Int64}
+    cols = ["group", "fill_ratio", "n_runs", "median_fitness", "mean_fitness", "sd_fitness", "accuracy",
+            "all_first_correct_share", "n_flips_mean", "duration_s", "n_robot_rows", "decided_share",
+            "first_decision_s_median", "first_decision_s_mean", "ca_time_s_mean", "ca_longest_s_max"]
+    out = pl.DataFrame(rows, schema={c: schema.get(c, pl.Float64) for c in cols}, orient="row") if rows else \
+        pl.DataFrame(schema={c: schema.get(c, pl.Float64) for c in cols})
+    return sort_cells(out)
 
 
 def _cell_rng(seed: int, group: str, fill_ratio: float, what: str) -> np.random.Generator:
@@ -288,6 +325,26 @@ def nearest_fill_ratio(root, campaign: str, fill_ratio: float, run_ids=None) -> 
     return float(arr[np.argmin(np.abs(arr - fill_ratio))])
 
 
+def _segments(keys: list[np.ndarray]) -> np.ndarray:
+    """Start indices of runs of equal keys in rows already sorted by those keys."""
+    n = len(keys[0])
+    change = np.zeros(n, bool)
+    if n:
+        change[0] = True
+    for k in keys:
+        change[1:] |= k[1:] != k[:-1]
+    return np.flatnonzero(change)
+
+
+def _segment_mean_sd(x: np.ndarray, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    counts = np.diff(np.append(starts, len(x)))
+    mean = np.add.reduceat(x, starts) / counts
+    dev2 = np.add.reduceat((x - np.repeat(mean, counts)) ** 2, starts)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sd = np.where(counts > 1, np.sqrt(dev2 / (counts - 1)), np.nan)
+    return counts, mean, sd
+
+
 def belief_coverage(
     root, campaign: str, fill_ratio: float, *, n_tiles: int | None = None, run_ids=None
 ) -> pl.DataFrame:
@@ -295,21 +352,33 @@ def belief_coverage(
     coverage (tiles_covered / n_tiles). Empty if the campaign recorded no series."""
     n_tiles = n_tiles or n_tiles_default()
     cell_runs = runs(root, campaign, run_ids).filter(pl.col("fill_ratio") == fill_ratio).select("run_id", "group")
-    series = _filter_ids(store.scan(root, "series", campaign), run_ids)
-    per_run = (
-        series.join(cell_runs, on="run_id", how="inner")
-        .group_by("group", "run_id", "t_s")
-        .agg(belief=pl.col("belief").mean(), coverage=pl.col("tiles_covered").max().cast(pl.Float64) / n_tiles)
+    series = (
+        _filter_ids(store.scan(root, "series", campaign), run_ids)
+        .select("run_id", "t_s", "robot", "belief", "tiles_covered")
+        .join(cell_runs, on="run_id", how="inner")
+        # rows repeated by a rerun after a kill are identical: keep one
+        .unique(subset=["run_id", "t_s", "robot"], keep="first")
+        .sort(["group", "run_id", "t_s", "robot"])
+        .collect()
     )
-    return sort_cells_by_time(
-        per_run.group_by("group", "t_s").agg(
-            n_runs=pl.len(),
-            belief_mean=pl.col("belief").mean(),
-            belief_sd=pl.col("belief").std(ddof=1),
-            coverage_mean=pl.col("coverage").mean(),
-            coverage_sd=pl.col("coverage").std(ddof=1),
-        ).collect()
-    )
+    out_schema = {"group": pl.String, "t_s": pl.Float64, "n_runs": pl.Int64, "belief_mean": pl.Float64,
+                  "belief_sd": pl.Float64, "coverage_mean": pl.Float64, "coverage_sd": pl.Float64}
+    if series.height == 0:
+        return pl.DataFrame(schema=out_schema)
+    group, rid, t = (series[c].to_numpy() for c in ("group", "run_id", "t_s"))
+    # swarm average per (run, time), in robot order
+    starts = _segments([group, rid, t])
+    _, swarm, _ = _segment_mean_sd(series["belief"].to_numpy().astype(float), starts)
+    covered = np.maximum.reduceat(series["tiles_covered"].to_numpy(), starts).astype(float) / n_tiles
+    per_run = pl.DataFrame({"group": group[starts], "run_id": rid[starts], "t_s": t[starts],
+                            "belief": swarm, "coverage": covered}).sort(["group", "t_s", "run_id"])
+    g2, t2 = per_run["group"].to_numpy(), per_run["t_s"].to_numpy()
+    starts2 = _segments([g2, t2])
+    n, b_mean, b_sd = _segment_mean_sd(per_run["belief"].to_numpy(), starts2)
+    _, c_mean, c_sd = _segment_mean_sd(per_run["coverage"].to_numpy(), starts2)
+    out = pl.DataFrame({"group": g2[starts2], "t_s": t2[starts2], "n_runs": n, "belief_mean": b_mean,
+                        "belief_sd": b_sd, "coverage_mean": c_mean, "coverage_sd": c_sd}, schema=out_schema)
+    return sort_cells_by_time(out)
 
 
 def sort_cells_by_time(df: pl.DataFrame) -> pl.DataFrame:

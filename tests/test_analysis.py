@@ -7,6 +7,7 @@ import math
 import numpy as np
 import polars as pl
 import pytest
+from polars.testing import assert_frame_equal
 from scipy.stats import mannwhitneyu
 
 from abm import analysis, store
@@ -237,3 +238,18 @@ def test_mixed_configs_in_a_cell_warn(tmp_path):
     store.write(root, "runs", CAMPAIGN, extra)
     with pytest.warns(UserWarning, match="mix runs"):
         analysis.cell_statistics(root, CAMPAIGN)
+
+
+def test_rows_written_twice_count_once(hand_store):
+    """A campaign killed after its robots/series parts but before its runs part writes them again."""
+    before = analysis.summarize(hand_store, CAMPAIGN, n_boot=100)
+    bc_before = analysis.belief_coverage(hand_store, CAMPAIGN, 0.52, n_tiles=TILES)
+    group, f, seed = "u+/empirical", 0.52, 4
+    store.write(hand_store, "robots", CAMPAIGN, frame("robots", robot_rows(group, f, seed)))
+    store.write(hand_store, "series", CAMPAIGN, frame("series", series_rows(group, f, seed)))
+    runs = store.scan(hand_store, "runs", CAMPAIGN).filter(pl.col("run_id") == _run_id(group, f, seed)).collect()
+    store.write(hand_store, "runs", CAMPAIGN, runs)
+    assert store.scan(hand_store, "runs", CAMPAIGN).collect().height == sum(map(len, FITNESS.values())) + 1
+    assert_frame_equal(analysis.summarize(hand_store, CAMPAIGN, n_boot=100), before, check_exact=False)
+    assert_frame_equal(analysis.belief_coverage(hand_store, CAMPAIGN, 0.52, n_tiles=TILES), bc_before,
+                       check_exact=False)

@@ -1,0 +1,239 @@
+"""`abm evaluate`: the paper's evaluation grid (SPEC 9) into the results store, then its summary and figures.
+
+A grid is groups ("<u-|u+>/<controller preset>") x fill ratios x seeds, all of one duration. Every
+run's id is the engine's hash of its effective config and seed, so a campaign is resumable: runs
+already in the store are skipped, the rest are simulated in chunks of `sim.batch_size` runs (one
+batched engine call each) and each chunk's tables are written as soon as it is done, `runs` last.
+A kill loses at most the chunk in flight. The summary (`summary.md`, `summary.parquet`) and the
+figures are then made from the store only, into `<out_dir>/<campaign>/`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import hydra
+from hydra.core.config_store import ConfigStore
+from omegaconf import OmegaConf
+
+from abm import analysis, api, figures, hydra_conf, store, validate
+from abm import config as C
+from abm.errors import ConfigError
+
+FEEDBACK_MODES = {"u-": False, "u+": True}
+STORE_TABLES = ("runs", "robots", "decisions", "series")
+
+
+@dataclass
+class GridConfig:
+    """Groups x fill ratios; seeds (seed .. seed + n_seeds - 1) and duration (sim.duration_s) are top level."""
+
+    groups: list[str] = field(default_factory=lambda: [
+        "u-/empirical", "u-/optimized_u_minus", "u+/empirical", "u+/optimized_u_plus"])
+    fill_ratios: list[float] = field(default_factory=lambda: [0.40, 0.48, 0.52, 0.60])
+
+
+@dataclass
+class EvaluateConfig:
+    seed: int = 0
+    n_seeds: int = 100
+    campaign: str = "paper"
+    out_dir: str = "outputs/evaluate"  # summary and figures go to <out_dir>/<campaign>/
+    report: bool = True  # summary table + figures after the runs
+    n_boot: int = 2000  # bootstrap resamples for the 95 % intervals
+    boot_seed: int = 0
+    grid: GridConfig = field(default_factory=GridConfig)
+    arena: C.ArenaConfig = field(default_factory=C.ArenaConfig)
+    robot: C.RobotConfig = field(default_factory=C.RobotConfig)
+    controller: C.ControllerConfig = field(default_factory=C.ControllerConfig)
+    comms: C.CommsConfig = field(default_factory=C.CommsConfig)
+    sim: C.SimConfig = field(default_factory=C.SimConfig)
+    fitness: C.FitnessConfig = field(default_factory=C.FitnessConfig)
+    store: C.StoreConfig = field(default_factory=C.StoreConfig)
+    # series at 1 s of simulated time: belief and coverage over time (Figure 5)
+    record: C.RecordConfig = field(default_factory=lambda: C.RecordConfig(series_every_s=1.0))
+    progress: bool = True
+
+
+def register() -> None:
+    hydra_conf.register()
+    cs = ConfigStore.instance()
+    cs.store(name="grid_schema", group="grid", node=GridConfig)
+    cs.store(name="evaluate_schema", node=EvaluateConfig)
+
+
+@dataclass(frozen=True)
+class Job:
+    group: str
+    fill_ratio: float
+    seed: int
+    controller: C.ControllerConfig
+    run_id: str
+
+
+def group_controller(label, base: C.ControllerConfig, robot: C.RobotConfig) -> C.ControllerConfig:
+    """'u+/empirical' -> the `empirical` preset's parameters on top of `controller.*`, feedback on."""
+    presets = sorted(p.stem for p in (Path(hydra_conf.CONF_DIR) / "controller").glob("*.yaml"))
+    allowed = f"must be '<u-|u+>/<controller preset>' with a preset in {presets}"
+    if not isinstance(label, str) or label.count("/") != 1:
+        raise ConfigError("grid.groups", label, allowed)
+    mode, preset = label.split("/")
+    if mode not in FEEDBACK_MODES or preset not in presets:
+        raise ConfigError("grid.groups", label, allowed)
+    values = OmegaConf.load(Path(hydra_conf.CONF_DIR) / "controller" / f"{preset}.yaml")
+    values.pop("defaults", None)
+    merged = OmegaConf.merge(OmegaConf.structured(base), values)
+    ctrl = OmegaConf.to_object(merged)
+    ctrl = dataclasses.replace(ctrl, name=preset, feedback=FEEDBACK_MODES[mode])
+    validate.check_controller(ctrl, robot, prefix=f"grid.groups[{label}]")
+    return ctrl
+
+
+def run_config(cfg: EvaluateConfig, fill_ratio: float) -> C.RunConfig:
+    """The `abm run` config of one fill ratio of the grid (what the engine and run ids see)."""
+    return C.RunConfig(
+        seed=cfg.seed, n_seeds=cfg.n_seeds, campaign=cfg.campaign,
+        arena=dataclasses.replace(cfg.arena, fill_ratio=float(fill_ratio)), robot=cfg.robot,
+        controller=cfg.controller, comms=cfg.comms, sim=cfg.sim, fitness=cfg.fitness, store=cfg.store,
+        record=cfg.record, progress=cfg.progress,
+    )
+
+
+def plan(cfg: EvaluateConfig) -> list[Job]:
+    """Every run of the grid, validated; raises ConfigError on bad input before anything runs."""
+    groups, ratios = list(cfg.grid.groups), list(cfg.grid.fill_ratios)
+    if not groups:
+        raise ConfigError("grid.groups", groups, "must name at least one group, e.g. [u-/empirical]")
+    if not ratios:
+        raise ConfigError("grid.fill_ratios", ratios, "must hold at least one fill ratio in [0, 1]")
+    for key, seq in (("grid.groups", groups), ("grid.fill_ratios", ratios)):
+        dup = sorted({str(x) for x in seq if seq.count(x) > 1})
+        if dup:
+            raise ConfigError(key, seq, f"must not repeat entries (repeated: {dup})")
+    validate.check_seeds(cfg.seed, cfg.n_seeds)
+    if isinstance(cfg.n_boot, bool) or not isinstance(cfg.n_boot, int) or cfg.n_boot < 1:
+        raise ConfigError("n_boot", cfg.n_boot, "must be an integer >= 1")
+    controllers = {g: group_controller(g, cfg.controller, cfg.robot) for g in groups}
+    seeds = range(cfg.seed, cfg.seed + cfg.n_seeds)
+    jobs: list[Job] = []
+    for f in ratios:
+        if isinstance(f, bool) or not isinstance(f, (int, float)) or not 0.0 <= f <= 1.0:
+            raise ConfigError("grid.fill_ratios", f, "each fill ratio must be a number in [0, 1]")
+        rc = run_config(cfg, f)
+        validate.check_scenario(rc)
+        if not jobs:  # initial poses depend on the seed and the swarm, not on the fill ratio
+            api.check_placements(rc, seeds)
+        hashes = {}
+        for g, ctrl in controllers.items():
+            h = api.config_hash(rc, ctrl)
+            if h in hashes:
+                raise ConfigError("grid.groups", g, f"runs exactly the same controller as {hashes[h]!r}")
+            hashes[h] = g
+            for k in seeds:
+                jobs.append(Job(g, float(f), k, ctrl, api.run_id(rc, ctrl, k)))
+    return jobs
+
+
+def check_store(cfg: EvaluateConfig) -> None:
+    store.check_campaign(cfg.campaign)
+    store.check_writable(cfg.store.root)
+    for table in STORE_TABLES:
+        store.check_schema(cfg.store.root, table)
+
+
+def chunks(todo: list[Job], batch_size: int) -> list[list[Job]]:
+    """Per fill ratio (one engine call shares a scenario), near-equal chunks of at most batch_size."""
+    out = []
+    for f in dict.fromkeys(j.fill_ratio for j in todo):
+        part = [j for j in todo if j.fill_ratio == f]
+        n = math.ceil(len(part) / batch_size)
+        size = math.ceil(len(part) / n)
+        out += [part[i:i + size] for i in range(0, len(part), size)]
+    return out
+
+
+def _progress_bar(total: int, cfg: EvaluateConfig, skipped: int):
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="run", desc=f"abm evaluate {cfg.campaign}", disable=not cfg.progress,
+                dynamic_ncols=True, file=sys.stderr, smoothing=0.1,
+                postfix={"stored before": skipped} if skipped else None)
+
+
+def simulate(cfg: EvaluateConfig, jobs: list[Job]) -> int:
+    """Run every job whose id is not yet stored; returns how many ran."""
+    stored = store.stored_run_ids(cfg.store.root, cfg.campaign)
+    todo = [j for j in jobs if j.run_id not in stored]
+    print(f"abm evaluate: campaign {cfg.campaign!r}: {len(jobs)} runs in the grid, "
+          f"{len(jobs) - len(todo)} already stored, {len(todo)} to run", flush=True)
+    if not todo:
+        return 0
+    bar = _progress_bar(len(todo), cfg, len(jobs) - len(todo))
+    try:
+        for chunk in chunks(todo, int(cfg.sim.batch_size)):
+            rc = run_config(cfg, chunk[0].fill_ratio)
+            tables = api.run_batch(rc, [j.seed for j in chunk], [j.controller for j in chunk],
+                                   series_every_s=cfg.record.series_every_s)
+            got = tables["runs"]["run_id"].to_list()
+            expected = [j.run_id for j in chunk]
+            if got != expected:  # the engine and this plan must agree on ids, or resume breaks
+                raise RuntimeError(f"engine returned run ids {got[:3]}... for planned {expected[:3]}...")
+            labels = tables["runs"]["group"].to_list()
+            if labels != [j.group for j in chunk]:
+                raise RuntimeError(f"engine labelled groups {sorted(set(labels))}, planned "
+                                   f"{sorted({j.group for j in chunk})}")
+            store.write_tables(cfg.store.root, cfg.campaign, tables)
+            bar.update(len(chunk))
+    finally:
+        bar.close()
+    return len(todo)
+
+
+def report(cfg: EvaluateConfig, jobs: list[Job]) -> Path:
+    """Summary table (printed, summary.md, summary.parquet) and figures, from the store only."""
+    out = Path(cfg.out_dir) / cfg.campaign
+    ids = [j.run_id for j in jobs]
+    summary = analysis.summarize(cfg.store.root, cfg.campaign, dt_s=cfg.sim.dt_s, n_boot=cfg.n_boot,
+                                 seed=cfg.boot_seed, run_ids=ids)
+    print(analysis.format_table(summary), flush=True)
+    title = (f"abm evaluate — campaign {cfg.campaign}: {summary['n_runs'].sum()} runs of "
+             f"{cfg.sim.duration_s:g} s, seeds {cfg.seed}..{cfg.seed + cfg.n_seeds - 1}")
+    analysis.write_summary(summary, out, title=title)
+    paths = figures.save_figures(cfg.store.root, cfg.campaign, out, fitness=cfg.fitness,
+                                 n_tiles=cfg.arena.tiles ** 2, run_ids=ids)
+    print(f"abm evaluate: summary and {len(paths)} figures in {out}/", flush=True)
+    return out
+
+
+def evaluate(cfg: EvaluateConfig) -> Path | None:
+    """The whole command on a plain config: validate, check the store, run what is missing, report."""
+    jobs = plan(cfg)
+    check_store(cfg)
+    if cfg.report:
+        store.check_writable(Path(cfg.out_dir) / cfg.campaign)
+    t0 = time.perf_counter()
+    n = simulate(cfg, jobs)
+    if n:
+        print(f"abm evaluate: {n} runs in {time.perf_counter() - t0:.1f} s", flush=True)
+    return report(cfg, jobs) if cfg.report else None
+
+
+register()
+
+
+@hydra.main(version_base=None, config_path=hydra_conf.CONF_DIR, config_name="evaluate")
+def main(dcfg) -> None:
+    try:
+        evaluate(hydra_conf.to_object(dcfg))
+    except (ConfigError, store.StoreError) as exc:
+        print(f"abm evaluate: error: {exc}", file=sys.stderr)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,37 @@
+# `abm evaluate`: the paper's evaluation grid (groups x fill ratios x seeds) into the store, then
+# summary.md / summary.parquet and Figures 4-6 in <out_dir>/<campaign>/. Resumable: stored runs are skipped.
+defaults:
+  - evaluate_schema
+  - arena: default
+  - robot: rovable
+  - controller: empirical
+  - comms: default
+  - sim: default
+  - fitness: chiu2023
+  - store: default
+  - record: default
+  - grid: paper
+  - _self_
+  - override hydra/job_logging: stdout
+
+seed: 0
+n_seeds: 100
+campaign: paper
+out_dir: outputs/evaluate
+report: true
+n_boot: 2000
+boot_seed: 0
+
+# belief and coverage over time (Figure 5) need the series table, at 1 s of simulated time
+record:
+  series_every_s: 1.0
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null
+  sweep:
+    dir: outputs/multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false
