@@ -25,13 +25,14 @@ from numba import njit, prange, uint64
 
 from abm import rng
 from abm.betainc import betainc
+from abm.controller import (BACKWARD, FORWARD, LEFT, RIGHT, SIDE_BLACK, SIDE_NONE, SIDE_WHITE, STOP,  # noqa: F401
+                            ca_command, ca_transition, credibility_side, front_below_d, front_clear)
 from abm.sensing import exact_reading_mm, noisy_reading_mm
 
 # FSM states (SPEC 4)
 RW, CA, PAUSE, OBS, SEND, PULL, CHECK = 0, 1, 2, 3, 4, 5, 6
 STATE_NAMES = ("RW", "CA", "PAUSE", "OBS", "SEND", "PULL", "CHECK")
-# wheel commands
-STOP, FORWARD, BACKWARD, LEFT, RIGHT = 0, 1, 2, 3, 4
+# wheel commands: STOP, FORWARD, BACKWARD, LEFT, RIGHT (abm.controller)
 COMMAND_NAMES = ("stop", "forward", "backward", "left", "right")
 
 # phys: float64 scenario constants shared by the batch
@@ -58,59 +59,11 @@ N_M = 5
 
 
 @njit(cache=True)
-def _front_clear(i, x, y, xs, ys, n, size_m, clear_m, clear_robot2):
-    """True if robot i's centre is farther than clear_m from every wall and its squared distance to
-    every other centre exceeds clear_robot2: then no front sensor can read below d (see simulate_run)."""
-    if x < clear_m or y < clear_m or size_m - x < clear_m or size_m - y < clear_m:
-        return False
-    for j in range(n):
-        if j != i:
-            dx = x - xs[j]
-            dy = y - ys[j]
-            if dx * dx + dy * dy <= clear_robot2:
-                return False
-    return True
-
-
-@njit(cache=True)
-def _front_below_d(layout, i, x, y, c, s, xs, ys, phys, step_k, d_mm, band_mm):
-    """Does any of sensors 0..3 read < d? Noise is drawn only where it can change the answer:
-    a reading is exact + noise with |noise| <= band_mm."""
-    for k in range(4):
-        e = exact_reading_mm(layout, k, x, y, c, s, phys[P_SIZE], xs, ys, i, phys[P_RADIUS], phys[P_RANGE_MM])
-        if e - band_mm >= d_mm:
-            continue
-        if e + band_mm < d_mm:
-            return True
-        if noisy_reading_mm(e, phys[P_NOISE_MM], rng.sensor_normal(step_k, k), phys[P_RANGE_MM]) < d_mm:
-            return True
-    return False
-
-
-@njit(cache=True)
 def _read(layout, k, i, x, y, c, s, xs, ys, phys, step_k):
     e = exact_reading_mm(layout, k, x, y, c, s, phys[P_SIZE], xs, ys, i, phys[P_RADIUS], phys[P_RANGE_MM])
     if phys[P_NOISE_MM] == 0.0:
         return e
     return noisy_reading_mm(e, phys[P_NOISE_MM], rng.sensor_normal(step_k, k), phys[P_RANGE_MM])
-
-
-@njit(cache=True)
-def ca_command(r, d):
-    """Collision-avoidance rule of SPEC 4 on readings r[0..9]: the first rule that applies."""
-    if (r[0] < d and r[1] < d) or (r[2] < d and r[3] < d):
-        return BACKWARD
-    if r[6] < d or r[7] < d:
-        return LEFT
-    if r[8] < d or r[9] < d:
-        return RIGHT
-    if r[2] < r[3] or r[4] < r[5]:
-        return RIGHT
-    if r[3] < r[2] or r[5] < r[4]:
-        return LEFT
-    if r[0] < r[1]:
-        return RIGHT
-    return LEFT
 
 
 @njit(cache=True)
@@ -144,6 +97,7 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
     drop_p = phys[P_DROP]
     flip_p = phys[P_FLIP]
     noise_mm = phys[P_NOISE_MM]
+    range_mm = phys[P_RANGE_MM]
     front_off = phys[P_FRONT_OFF]
     lo = radius_m
     hi = size_m - radius_m
@@ -151,7 +105,7 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
     # least the centre's clearance minus the sensor offset. If range - band >= d and the clearance
     # exceeds d + band + offset, no front sensor can read < d and none is computed.
     band_mm = noise_mm * rng.Z_MAX + 1e-6
-    can_skip = phys[P_RANGE_MM] - band_mm >= d_mm
+    can_skip = range_mm - band_mm >= d_mm
     clear_m = (d_mm + band_mm) / 1000.0 + front_off + 1e-9
     clear_robot2 = (clear_m + radius_m) * (clear_m + radius_m)
     min_d2 = 4.0 * radius_m * radius_m
@@ -185,7 +139,6 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
     draws = np.zeros(n, np.int64)
     alpha = np.full(n, cf[CF_ALPHA0])
     beta = np.full(n, cf[CF_BETA0])
-    belief = np.full(n, betainc(cf[CF_ALPHA0], cf[CF_BETA0], theta))
     obs = np.zeros(n, np.int64)
     obs_start = np.zeros(n, np.int64)
     decision = np.full(n, -1, np.int64)
@@ -199,6 +152,10 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
     ri[:, R_FIRST_STEP] = -1
     ri[:, R_LAST_STEP] = -1
     readings = np.zeros(layout.shape[0])
+    side = np.full(n, SIDE_NONE, np.int64)
+    # belief p is needed only for records: keep the (alpha, beta) of the last PULL, evaluate lazily
+    pulled_a = np.full(n, cf[CF_ALPHA0])
+    pulled_b = np.full(n, cf[CF_BETA0])
     sampled = np.zeros(n_tiles * n_tiles, np.bool_)
     covered = 0
     # per-robot stream keys
@@ -231,7 +188,7 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                 ser_pose[rec, i, 0] = xs[i]
                 ser_pose[rec, i, 1] = ys[i]
                 ser_pose[rec, i, 2] = ths[i]
-                ser_belief[rec, i] = belief[i]
+                ser_belief[rec, i] = betainc(pulled_a[i], pulled_b[i], theta)
                 ser_state[rec, i] = fsm[i]
                 ser_dec[rec, i] = decision[i]
                 if record_readings:
@@ -274,9 +231,9 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
             new_cmd = cmd[i]
             if st == RW:
                 near = False
-                if not (can_skip and _front_clear(i, xs[i], ys[i], xs, ys, n, size_m, clear_m, clear_robot2)):
-                    near = _front_below_d(layout, i, xs[i], ys[i], cos_th[i], sin_th[i], xs, ys, phys,
-                                          rng.step_key(noise_key[i], t), d_mm, band_mm)
+                if not (can_skip and front_clear(i, xs[i], ys[i], xs, ys, size_m, clear_m, clear_robot2)):
+                    near = front_below_d(layout, i, xs[i], ys[i], cos_th[i], sin_th[i], xs, ys, size_m, radius_m,
+                                         range_mm, noise_mm, rng.step_key(noise_key[i], t), d_mm, band_mm)
                 if near:
                     fsm[i] = CA
                 else:
@@ -299,13 +256,12 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                             turn_cmd[i] = RIGHT
                         draws[i] += 1
             elif st == CA:
-                sk = rng.step_key(noise_key[i], t)
-                for k in range(layout.shape[0]):
-                    readings[k] = _read(layout, k, i, xs[i], ys[i], cos_th[i], sin_th[i], xs, ys, phys, sk)
-                if readings[0] > d_mm and readings[1] > d_mm and readings[2] > d_mm and readings[3] > d_mm:
+                act = ca_transition(layout, i, xs[i], ys[i], cos_th[i], sin_th[i], xs, ys, size_m, radius_m,
+                                    range_mm, noise_mm, rng.step_key(noise_key[i], t), d_mm, readings)
+                if act < 0:
                     fsm[i] = RW
                 else:
-                    new_cmd = ca_command(readings, d_mm)
+                    new_cmd = act
             elif st == PAUSE:
                 new_cmd = STOP
                 if pause_ctr[i] == 0:
@@ -359,10 +315,12 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                 ri[i, R_CONSUMED] += inbox_n[i]
                 inbox_white[i] = 0
                 inbox_n[i] = 0
-                p = betainc(alpha[i], beta[i], theta)
-                belief[i] = p
+                pulled_a[i] = alpha[i]
+                pulled_b[i] = beta[i]
+                side[i] = credibility_side(alpha[i], beta[i], theta, p_c)
                 d = decision[i]
-                if (d == -1 and (p > p_c or 1.0 - p > p_c)) or (d == 1 and p > p_c) or (d == 0 and 1.0 - p > p_c):
+                if (d == -1 and side[i] != SIDE_NONE) or (d == 1 and side[i] == SIDE_BLACK) or (
+                        d == 0 and side[i] == SIDE_WHITE):
                     fsm[i] = CHECK
                 else:
                     obs_start[i] = 0
@@ -378,7 +336,7 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                         decide = True
                         obs_start[i] = 0
                 if decide:
-                    new_d = 0 if belief[i] > p_c else 1
+                    new_d = 0 if side[i] == SIDE_BLACK else 1
                     decision[i] = new_d
                     k = ri[i, R_N_DEC]
                     if k < dec_cap:
@@ -442,7 +400,7 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
         out_rf[i, F_X] = xs[i]
         out_rf[i, F_Y] = ys[i]
         out_rf[i, F_THETA] = ths[i]
-        out_rf[i, F_BELIEF] = belief[i]
+        out_rf[i, F_BELIEF] = betainc(pulled_a[i], pulled_b[i], theta)
         out_rf[i, F_ALPHA] = alpha[i]
         out_rf[i, F_BETA] = beta[i]
     msg_count[0] = n_logged

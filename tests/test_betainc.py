@@ -8,8 +8,10 @@ from abm.betainc import betainc
 
 
 @settings(max_examples=400, deadline=None)
-@given(a=st.floats(1e-3, 5e4), b=st.floats(1e-3, 5e4), x=st.floats(0.0, 1.0))
+@given(a=st.floats(1e-3, 5e4), b=st.floats(1e-3, 5e4), x=st.one_of(st.just(0.0), st.floats(1e-300, 1.0)))
 def test_matches_scipy(a, b, x):
+    # subnormal x excluded: there scipy itself drifts from the analytic leading term x^a / (a B(a, b))
+    # (e.g. a = 1/64, b = 2, x = 5e-324: scipy 8.974e-06, leading term 9.017e-06, ours 9.017e-06)
     assert abs(betainc(a, b, x) - scipy_betainc(a, b, x)) <= 1e-10
 
 

@@ -1,0 +1,107 @@
+"""The controller's decision rules (SPEC 4) and the sensor queries they need, shared by the kernels.
+
+A noisy reading is clip(exact + noise_mm * z, 0, range) with |z| <= Z_MAX (abm.rng): RW's trigger
+(`front_below_d`) draws noise only for a front sensor whose exact reading lies within that band of
+d, where the noise can change the answer. (Lazily noising CA's ten readings was measured slower
+than reading them all, so CA reads all ten.)
+
+Credibility (`credibility_side`): the decision needs only whether p = I_theta(a, b) exceeds p_c or
+falls below 1 - p_c. Beta(a, b) is sub-Gaussian with variance proxy <= 1/(4 (a + b + 1))
+(Marchal & Arbel 2017), so P(X < theta) <= exp(-2 (a + b) (mu - theta)^2) for mu > theta (we use
+a + b, a weaker bound); where that bound is far below 1 - p_c, the continued fraction is skipped.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from abm import rng
+from abm.betainc import betainc
+from abm.sensing import exact_reading_mm, noisy_reading_mm
+
+STOP, FORWARD, BACKWARD, LEFT, RIGHT = 0, 1, 2, 3, 4
+SIDE_NONE, SIDE_BLACK, SIDE_WHITE = -1, 0, 1  # credible: p > p_c (black) / 1 - p > p_c (white)
+
+
+@njit(cache=True)
+def ca_command(r, d):
+    """Collision-avoidance rule of SPEC 4 on readings r[0..9]: the first rule that applies."""
+    if (r[0] < d and r[1] < d) or (r[2] < d and r[3] < d):
+        return BACKWARD
+    if r[6] < d or r[7] < d:
+        return LEFT
+    if r[8] < d or r[9] < d:
+        return RIGHT
+    if r[2] < r[3] or r[4] < r[5]:
+        return RIGHT
+    if r[3] < r[2] or r[5] < r[4]:
+        return LEFT
+    if r[0] < r[1]:
+        return RIGHT
+    return LEFT
+
+
+@njit(cache=True)
+def credibility_side(a, b, theta, p_c):
+    """SIDE_BLACK if I_theta(a, b) > p_c, SIDE_WHITE if 1 - I_theta(a, b) > p_c, else SIDE_NONE."""
+    if a == 0.0 and b == 0.0:
+        return SIDE_NONE
+    if b == 0.0:
+        return SIDE_WHITE  # p = 0
+    if a == 0.0:
+        return SIDE_BLACK  # p = 1
+    mu = a / (a + b)
+    gap = mu - theta
+    if math.exp(-2.0 * (a + b) * gap * gap) < 0.5 * (1.0 - p_c):
+        return SIDE_WHITE if gap > 0.0 else SIDE_BLACK
+    p = betainc(a, b, theta)
+    if p > p_c:
+        return SIDE_BLACK
+    if 1.0 - p > p_c:
+        return SIDE_WHITE
+    return SIDE_NONE
+
+
+@njit(cache=True)
+def front_clear(i, x, y, xs, ys, size_m, clear_m, clear_robot2):
+    """True if robot i's centre is farther than clear_m from every wall and its squared distance to
+    every other centre exceeds clear_robot2: then no front sensor can read below d."""
+    if x < clear_m or y < clear_m or size_m - x < clear_m or size_m - y < clear_m:
+        return False
+    for j in range(xs.shape[0]):
+        if j != i:
+            dx = x - xs[j]
+            dy = y - ys[j]
+            if dx * dx + dy * dy <= clear_robot2:
+                return False
+    return True
+
+
+@njit(cache=True)
+def front_below_d(L, i, x, y, c, s, xs, ys, size_m, radius_m, range_mm, noise_mm, step_k, d, band):
+    """RW's trigger: does any of sensors 0..3 read < d? Noise only where it can change the answer."""
+    for k in range(4):
+        e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, i, radius_m, range_mm)
+        if e - band >= d:
+            continue
+        if e + band < d:
+            return True
+        if noise_mm > 0.0 and noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, k), range_mm) < d:
+            return True
+        if noise_mm == 0.0 and e < d:
+            return True
+    return False
+
+
+@njit(cache=True)
+def ca_transition(L, i, x, y, c, s, xs, ys, size_m, radius_m, range_mm, noise_mm, step_k, d, readings):
+    """CA's step: -1 to go back to RW (all of sensors 0..3 read > d), else `ca_command` on the ten
+    noisy readings (written into `readings`)."""
+    for k in range(L.shape[0]):
+        e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, i, radius_m, range_mm)
+        readings[k] = e if noise_mm == 0.0 else noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, k), range_mm)
+    if readings[0] > d and readings[1] > d and readings[2] > d and readings[3] > d:
+        return -1
+    return ca_command(readings, d)

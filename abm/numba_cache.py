@@ -1,0 +1,33 @@
+"""numba's on-disk cache, keyed by the kernel sources.
+
+numba invalidates a cached function only when its own file changes, not when an njit function it
+calls from another module does, so an edited `controller.py` could silently run with a stale,
+inlined copy inside the cached kernel. Pointing NUMBA_CACHE_DIR at a folder named by the hash of
+every kernel source file makes any edit start a fresh cache. Imported by `abm/__init__.py` before
+numba; a NUMBA_CACHE_DIR set by the user wins.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+KERNEL_MODULES = ("rng.py", "betainc.py", "sensing.py", "controller.py", "kernel.py", "skip_kernel.py")
+
+
+def source_hash(package_dir: Path) -> str:
+    h = hashlib.sha256()
+    for name in KERNEL_MODULES:
+        path = package_dir / name
+        if path.exists():
+            h.update(name.encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def configure() -> str:
+    if "NUMBA_CACHE_DIR" not in os.environ:
+        pkg = Path(__file__).resolve().parent
+        os.environ["NUMBA_CACHE_DIR"] = str(pkg / "__pycache__" / f"numba-{source_hash(pkg)}")
+    return os.environ["NUMBA_CACHE_DIR"]

@@ -1,0 +1,52 @@
+"""Decision rules shared by the kernels: the credibility screen and the numba cache guard."""
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.special import betainc
+
+from abm import controller as C
+from abm import numba_cache
+
+
+def literal_side(a, b, theta, p_c):
+    if a == 0 and b == 0:
+        return C.SIDE_NONE
+    p = 0.0 if b == 0 else 1.0 if a == 0 else betainc(a, b, theta)
+    return C.SIDE_BLACK if p > p_c else C.SIDE_WHITE if 1 - p > p_c else C.SIDE_NONE
+
+
+@settings(max_examples=3000, deadline=None)
+@given(a=st.integers(0, 40000), b=st.integers(0, 40000), p_c=st.sampled_from([0.9, 0.95, 0.99, 0.6]),
+       theta=st.sampled_from([0.5, 0.3, 0.7]))
+def test_credibility_screen_equals_literal_rule(a, b, p_c, theta):
+    assert C.credibility_side(float(a), float(b), theta, p_c) == literal_side(a, b, theta, p_c)
+
+
+def test_credibility_screen_near_the_threshold():
+    # dense sweep across the credible edge where the screen must hand over to the continued fraction
+    for n in (20, 200, 2000, 20000):
+        for a in range(int(n * 0.4), int(n * 0.6) + 1, max(1, n // 400)):
+            for prior in (0.0, 0.5):
+                assert C.credibility_side(a + prior, n - a + prior, 0.5, 0.95) == literal_side(a + prior, n - a + prior, 0.5, 0.95)
+
+
+def test_sub_gaussian_bound_holds():
+    gen = np.random.default_rng(1)
+    a = np.exp(gen.uniform(-2, 10, 5000))
+    b = np.exp(gen.uniform(-2, 10, 5000))
+    mu = a / (a + b)
+    bound = np.exp(-2 * (a + b) * (mu - 0.5) ** 2)
+    exact = np.where(mu > 0.5, betainc(a, b, 0.5), 1 - betainc(a, b, 0.5))
+    assert (exact <= bound + 1e-15).all()
+
+
+def test_cache_dir_changes_with_kernel_sources(tmp_path):
+    for name in numba_cache.KERNEL_MODULES[:3]:
+        (tmp_path / name).write_text("x = 1\n")
+    h1 = numba_cache.source_hash(tmp_path)
+    (tmp_path / "rng.py").write_text("x = 2\n")
+    assert numba_cache.source_hash(tmp_path) != h1
+    assert math.isfinite(len(h1)) and len(h1) == 16
