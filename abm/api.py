@@ -22,7 +22,7 @@ from abm.results import result_tables
 from abm.scenario import Scenario
 
 # Fields that do not change a run's outcome (labels, capacities, threading) stay out of its hash.
-_NOT_EFFECTIVE = {"name", "decisions_capacity", "threads", "batch_size", "max_placement_draws"}
+_NOT_EFFECTIVE = {"name", "decisions_capacity", "threads", "batch_size", "max_placement_draws", "kernel"}
 
 
 def _effective(obj) -> dict:

@@ -69,6 +69,7 @@ class SimConfig:
     decisions_capacity: int = 256  # per robot; doubled automatically on overflow
     threads: Optional[int] = None  # numba threads for a batch; None: all cores
     batch_size: int = 64  # runs per batched engine call
+    kernel: str = "stepped"  # stepped (every step) | events (robots jump to their next event); identical results
 
 
 @dataclass
@@ -120,6 +121,13 @@ class BenchConfig:
     duration_s: float = 3600.0
     reference_duration_s: float = 20.0
     out_dir: str = "outputs/bench"
+    # scaling section (abm.bench_scaling): one PSO iteration's batch (15 particles x 10 seeds) on
+    # executor=local vs executor=dask (LocalCluster), scaling_workers single-threaded workers each
+    scaling: bool = True
+    scaling_runs: int = 150
+    scaling_duration_s: float = 3600.0
+    scaling_workers: int = 2
+    scaling_repeat: int = 2  # best of this many timings per executor
     arena: ArenaConfig = field(default_factory=ArenaConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     comms: CommsConfig = field(default_factory=CommsConfig)

@@ -57,7 +57,10 @@ class BatchResult:
         return self.robot_int[..., K.R_FINAL]
 
 
-def _dims(sc: Scenario, controllers, series_every: int, dec_cap: int, msg_cap: int, readings: bool):
+KERNELS = ("events", "stepped")
+
+
+def _dims(sc: Scenario, controllers, series_every: int, dec_cap: int, msg_cap: int, readings: bool, kernel: str):
     turn = {int(c.turn_steps_max) for c in controllers}
     pause = {int(c.pause_steps) for c in controllers}
     if len(turn) != 1 or len(pause) != 1:
@@ -73,13 +76,21 @@ def _dims(sc: Scenario, controllers, series_every: int, dec_cap: int, msg_cap: i
     d[K.D_DEC_CAP] = dec_cap
     d[K.D_MSG_CAP] = msg_cap
     d[K.D_READINGS] = int(readings)
+    d[K.D_EVENTS] = int(kernel == "events")
     return d
 
 
 def simulate(scenario: Scenario, controllers: list[ControllerConfig] | ControllerConfig, seeds,
              *, series_every_steps: int = 0, record_readings: bool = False, msg_capacity: int = 0,
-             threads: int | None = None) -> BatchResult:
-    """Run len(seeds) simulations; controllers is one config for all or one per seed."""
+             threads: int | None = None, kernel: str | None = None) -> BatchResult:
+    """Run len(seeds) simulations; controllers is one config for all or one per seed.
+
+    kernel: "events" (each robot jumps to its next event) or "stepped" (every robot, every step);
+    the results are identical (tests/test_kernels.py).
+    """
+    kernel = scenario.sim.kernel if kernel is None else kernel
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel={kernel!r}: one of {KERNELS}")
     seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
     b = seeds.shape[0]
     if isinstance(controllers, ControllerConfig):
@@ -107,7 +118,7 @@ def simulate(scenario: Scenario, controllers: list[ControllerConfig] | Controlle
     numba.set_num_threads(max(1, min(n_threads, numba.config.NUMBA_NUM_THREADS)))
     try:
         while True:
-            dims = _dims(sc, controllers, every, dec_cap, msg_capacity, record_readings)
+            dims = _dims(sc, controllers, every, dec_cap, msg_capacity, record_readings, kernel)
             out_ri = np.zeros((b, n, K.N_RI), np.int64)
             out_rf = np.zeros((b, n, K.N_RF))
             dec_step = np.zeros((b, n, dec_cap), np.int64)

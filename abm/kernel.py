@@ -39,8 +39,9 @@ COMMAND_NAMES = ("stop", "forward", "backward", "left", "right")
 P_SIZE, P_RADIUS, P_STEP, P_DTHETA, P_RANGE_MM, P_NOISE_MM, P_TILE, P_COMM_RANGE, P_DROP, P_FLIP, P_FRONT_OFF = range(11)
 N_PHYS = 11
 # dims: int64 scenario constants
-D_N, D_TILES, D_STEPS, D_TURN_MAX, D_PAUSE, D_LATENCY, D_SERIES_EVERY, D_DEC_CAP, D_MSG_CAP, D_READINGS = range(10)
-N_DIMS = 10
+(D_N, D_TILES, D_STEPS, D_TURN_MAX, D_PAUSE, D_LATENCY, D_SERIES_EVERY, D_DEC_CAP, D_MSG_CAP, D_READINGS,
+ D_EVENTS) = range(11)
+N_DIMS = 11
 # per-run controller parameters
 CI_TAU, CI_S, CI_H, CI_FEEDBACK = range(4)
 N_CI = 4
@@ -48,8 +49,8 @@ CF_D_MM, CF_ALPHA0, CF_BETA0, CF_P_C, CF_THETA = range(5)
 N_CF = 5
 # per-robot integer outputs
 (R_FINAL, R_FIRST, R_N_DEC, R_N_OBS, R_SENT, R_DELIVERED, R_DROPPED, R_CONSUMED, R_CA_STEPS,
- R_CA_LONGEST, R_FIRST_STEP, R_LAST_STEP) = range(12)
-N_RI = 12
+ R_CA_LONGEST, R_FIRST_STEP, R_LAST_STEP, R_STEPPED) = range(13)
+N_RI = 13  # R_STEPPED: robot-steps taken one by one (diagnostic: all steps in stepped mode)
 # per-robot float outputs
 F_X, F_Y, F_THETA, F_BELIEF, F_ALPHA, F_BETA = range(6)
 N_RF = 6
@@ -67,6 +68,86 @@ def _read(layout, k, i, x, y, c, s, xs, ys, phys, step_k):
 
 
 @njit(cache=True)
+def trivial_steps(i, fsm, cmd, fwd, turn, turn_cmd, pause_ctr, phase, tau, xs, ys, cos_th, sin_th, seg_dx, seg_dy,
+                  layout, size_m, radius_m, step_m, thr_m, clear_m, can_skip):
+    """How many steps from robot i's current step on are trivial for it, whatever the others do.
+
+    Trivial: PAUSE counting down with the wheels stopped; or RW with no observation tick, driving on
+    in an unchanged forward or spin segment, never blocked and unable to read < d. For a forward
+    segment the front sensors' wall distances shrink linearly (computed exactly, per sensor and
+    wall); other robots are bounded by the centre gap closing at most one step length per step for
+    each robot. thr_m = (d + noise bound) in m, clear_m = thr_m + front sensor offset."""
+    st = fsm[i]
+    if st == PAUSE:
+        return pause_ctr[i] if cmd[i] == STOP else 0
+    if st != RW or not can_skip or phase[i] == 0:
+        return 0
+    k = tau - phase[i]
+    moving = False
+    if fwd[i] > 0:
+        if cmd[i] != FORWARD:
+            return 0
+        k = min(k, fwd[i])
+        moving = True
+    elif turn[i] > 0:
+        if cmd[i] != turn_cmd[i]:
+            return 0
+        k = min(k, turn[i])
+    else:
+        return 0
+    eps = 1e-9
+    x = xs[i]
+    y = ys[i]
+    c = cos_th[i]
+    s = sin_th[i]
+    if moving:
+        vx = seg_dx[i]
+        vy = seg_dy[i]
+        # the centre must stay inside [r, L - r]^2 for every move of the window
+        if vx < 0.0:
+            k = min(k, int((x - radius_m - eps) / -vx))
+        elif vx > 0.0:
+            k = min(k, int((size_m - radius_m - x - eps) / vx))
+        if vy < 0.0:
+            k = min(k, int((y - radius_m - eps) / -vy))
+        elif vy > 0.0:
+            k = min(k, int((size_m - radius_m - y - eps) / vy))
+        for q in range(4):
+            px = layout[q, 0]
+            py = layout[q, 1]
+            ox = x + px * c - py * s
+            oy = y + px * s + py * c
+            ux = c * layout[q, 2] - s * layout[q, 3]
+            uy = s * layout[q, 2] + c * layout[q, 3]
+            for axis in range(2):
+                u = ux if axis == 0 else uy
+                o = ox if axis == 0 else oy
+                v = vx if axis == 0 else vy
+                if u == 0.0:
+                    continue
+                dist0 = (size_m - o) / u if u > 0.0 else -o / u
+                if dist0 - eps < thr_m:
+                    return 0
+                rate = v / u  # distance along the ray lost per step
+                if rate > 0.0:
+                    k = min(k, int((dist0 - eps - thr_m) / rate) + 1)
+    elif min(min(x, y), min(size_m - x, size_m - y)) - eps < clear_m:
+        return 0
+    gap_m = clear_m + radius_m + eps
+    for j in range(xs.shape[0]):
+        if j == i:
+            continue
+        dx = x - xs[j]
+        dy = y - ys[j]
+        gap = math.sqrt(dx * dx + dy * dy) - gap_m
+        if gap < 0.0:
+            return 0
+        closing = 2.0 * step_m if moving else step_m
+        k = min(k, int(gap / closing) + 1)
+    return max(k, 0)
+
+
+@njit(cache=True)
 def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correct,
                  out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
                  ser_cov, ser_read, msg_log, msg_count):
@@ -81,6 +162,7 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
     dec_cap = dims[D_DEC_CAP]
     msg_cap = dims[D_MSG_CAP]
     record_readings = dims[D_READINGS] != 0
+    events = dims[D_EVENTS] != 0
     tau = ci[CI_TAU]
     s_max = ci[CI_S]
     h = ci[CI_H]
@@ -180,10 +262,46 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
     n_logged = 0
     rec = 0
     n_rec = ser_pose.shape[0]
+    # event mode: robot i's state is materialized at the start of step synced[i]; its steps
+    # synced[i] .. next_event[i] - 1 are trivial and applied in closed form only when needed
+    thr_m = (d_mm + band_mm + 1e-6) / 1000.0
+    synced = np.zeros(n, np.int64)
+    next_event = np.zeros(n, np.int64)
+    active = np.ones(n, np.bool_)
 
-    for t in range(n_steps + 1):
+    t = 0
+    while True:
+        if events:
+            t = n_steps
+            for i in range(n):
+                t = min(t, next_event[i])
+            if every > 0:
+                t = min(t, rec * every)
+            for i in range(n):  # materialize every robot at the start of step t
+                lag = t - synced[i]
+                if lag > 0:
+                    if fsm[i] == RW:
+                        seg_k[i] += lag
+                        if cmd[i] == FORWARD:
+                            fwd[i] -= lag
+                            xs[i] = seg_x[i] + seg_k[i] * seg_dx[i]
+                            ys[i] = seg_y[i] + seg_k[i] * seg_dy[i]
+                        else:
+                            turn[i] -= lag
+                            if cmd[i] == LEFT:
+                                ths[i] = seg_th[i] + seg_k[i] * dtheta
+                            else:
+                                ths[i] = seg_th[i] - seg_k[i] * dtheta
+                            cos_th[i] = math.cos(ths[i])
+                            sin_th[i] = math.sin(ths[i])
+                    else:
+                        pause_ctr[i] -= lag
+                    phase[i] = (phase[i] + lag) % tau
+                    ca_run[i] = 0
+                    synced[i] = t
+                active[i] = next_event[i] == t
         # -- series sample: the state at the start of step t (t == n_steps: the end of the run)
-        if every > 0 and t % every == 0 and rec < n_rec:
+        if every > 0 and t == rec * every and rec < n_rec:
             for i in range(n):
                 ser_pose[rec, i, 0] = xs[i]
                 ser_pose[rec, i, 1] = ys[i]
@@ -201,6 +319,12 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
             rec += 1
         if t == n_steps:
             break
+        if events:
+            any_active = False
+            for i in range(n):
+                any_active = any_active or active[i]
+            if not any_active:
+                continue  # a sample-only stop
 
         # -- (1) radio events due at t enter the inboxes
         while q_len > 0 and q_step[q_head] <= t:
@@ -220,6 +344,9 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
 
         # -- (2) one FSM transition per robot, on start-of-step poses
         for i in range(n):
+            if not active[i]:
+                continue
+            ri[i, R_STEPPED] += 1
             st = fsm[i]
             if st == CA:
                 ca_run[i] += 1
@@ -362,6 +489,8 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
 
         # -- (3) moves in index order; a blocked translation does not happen
         for i in range(n):
+            if not active[i]:
+                continue
             c = cmd[i]
             if c == FORWARD or c == BACKWARD:
                 k = seg_k[i] + 1
@@ -392,6 +521,15 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                     ths[i] = seg_th[i] - seg_k[i] * dtheta
                 cos_th[i] = math.cos(ths[i])
                 sin_th[i] = math.sin(ths[i])
+        if events:
+            for i in range(n):
+                if active[i]:
+                    synced[i] = t + 1
+                    next_event[i] = t + 1 + trivial_steps(
+                        i, fsm, cmd, fwd, turn, turn_cmd, pause_ctr, phase, tau, xs, ys, cos_th, sin_th,
+                        seg_dx, seg_dy, layout, size_m, radius_m, step_m, thr_m, clear_m, can_skip)
+        else:
+            t += 1
 
     for i in range(n):
         ri[i, R_FINAL] = decision[i]

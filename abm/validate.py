@@ -80,6 +80,8 @@ def check_sim(s: SimConfig) -> None:
     _num("sim.duration_s", s.duration_s, 0, lo_open=True)
     _num("sim.decisions_capacity", s.decisions_capacity, 1, integer=True)
     _num("sim.batch_size", s.batch_size, 1, integer=True)
+    if s.kernel not in ("events", "stepped"):
+        raise ConfigError("sim.kernel", s.kernel, "must be one of ['events', 'stepped']")
     if s.threads is not None:
         _num("sim.threads", s.threads, 1, integer=True, allowed="null (all cores) or an integer >= 1")
 

@@ -1,0 +1,47 @@
+"""The event mode (robots jump to their next event) equals the stepped kernel bit for bit."""
+
+import numpy as np
+import pytest
+
+from abm import kernel as K
+from abm.config import ControllerConfig
+from abm.engine import simulate
+from abm.scenario import Scenario
+from conftest import EMPIRICAL, OPT_U_MINUS, OPT_U_PLUS, make_cfg
+
+CASES = [
+    ("empirical u-", EMPIRICAL, {}),
+    ("optimized u-", OPT_U_MINUS, {}),
+    ("optimized u+", OPT_U_PLUS, {}),
+    ("tau=56 s=22575 d=5 h=0", ControllerConfig(tau=56, s=22575, d_mm=5.0, h=0), {}),
+    ("tau=1411 s=56 d=145 h=128 u+", ControllerConfig(tau=1411, s=56, d_mm=145.0, h=128, feedback=True), {}),
+    ("d=120 h=128", ControllerConfig(tau=100, s=3000, d_mm=120.0, h=128), {}),
+    ("20 robots in 1 m", OPT_U_PLUS, {"robot": {"n": 20}}),
+    ("noise-free", EMPIRICAL, {"robot": {"sensor_noise_mm": 0.0}}),
+    ("range, drops, latency 3", OPT_U_PLUS, {"comms": {"range_m": 0.3, "drop_prob": 0.3, "latency_steps": 3}}),
+]
+COMPARED = [c for c in range(K.N_RI) if c != K.R_STEPPED]
+
+
+@pytest.mark.parametrize("name,ctrl,groups", CASES, ids=[c[0] for c in CASES])
+def test_event_mode_equals_stepped(name, ctrl, groups):
+    sc = Scenario.from_config(make_cfg(duration_s=900.0, **groups))
+    kw = dict(series_every_steps=250, msg_capacity=60_000)
+    a = simulate(sc, ctrl, list(range(6)), kernel="stepped", **kw)
+    b = simulate(sc, ctrl, list(range(6)), kernel="events", **kw)
+    np.testing.assert_array_equal(a.robot_int[..., COMPARED], b.robot_int[..., COMPARED])
+    np.testing.assert_array_equal(a.robot_float, b.robot_float)
+    np.testing.assert_array_equal(a.dec_step, b.dec_step)
+    np.testing.assert_array_equal(a.series_pose, b.series_pose)
+    np.testing.assert_array_equal(a.series_state, b.series_state)
+    np.testing.assert_array_equal(a.series_belief, b.series_belief)
+    np.testing.assert_array_equal(a.series_covered, b.series_covered)
+    np.testing.assert_array_equal(a.msg_log, b.msg_log)
+    assert (a.robot_int[..., K.R_STEPPED] == sc.n_steps).all()
+    assert (b.robot_int[..., K.R_STEPPED] <= sc.n_steps).all()
+
+
+def test_event_mode_skips_steps():
+    sc = Scenario.from_config(make_cfg(duration_s=900.0))
+    b = simulate(sc, EMPIRICAL, list(range(4)), kernel="events")
+    assert b.robot_int[..., K.R_STEPPED].sum() < 0.7 * b.robot_int[..., K.R_STEPPED].size * sc.n_steps
