@@ -68,7 +68,41 @@ def _read(layout, k, i, x, y, c, s, xs, ys, phys, step_k):
 
 
 @njit(cache=True)
-def trivial_steps(i, fsm, cmd, fwd, turn, turn_cmd, pause_ctr, phase, tau, xs, ys, cos_th, sin_th, seg_dx, seg_dy,
+def _forward_wall_limit(k, x, y, c, s, vx, vy, layout, size_m, radius_m, thr_m, eps):
+    """Cap k for a forward segment: the centre stays in [r, L - r]^2 and every front sensor's wall
+    distance along its ray (linear in the step count) stays above thr_m. 0 if it already is not."""
+    if vx < 0.0:
+        k = min(k, int((x - radius_m - eps) / -vx))
+    elif vx > 0.0:
+        k = min(k, int((size_m - radius_m - x - eps) / vx))
+    if vy < 0.0:
+        k = min(k, int((y - radius_m - eps) / -vy))
+    elif vy > 0.0:
+        k = min(k, int((size_m - radius_m - y - eps) / vy))
+    for q in range(4):
+        px = layout[q, 0]
+        py = layout[q, 1]
+        ox = x + px * c - py * s
+        oy = y + px * s + py * c
+        ux = c * layout[q, 2] - s * layout[q, 3]
+        uy = s * layout[q, 2] + c * layout[q, 3]
+        for axis in range(2):
+            u = ux if axis == 0 else uy
+            o = ox if axis == 0 else oy
+            v = vx if axis == 0 else vy
+            if u == 0.0:
+                continue
+            dist0 = (size_m - o) / u if u > 0.0 else -o / u
+            if dist0 - eps < thr_m:
+                return 0
+            rate = v / u  # distance along the ray lost per step
+            if rate > 0.0:
+                k = min(k, int((dist0 - eps - thr_m) / rate) + 1)
+    return max(k, 0)
+
+
+@njit(cache=True)
+def trivial_steps(i, st, cmd_i, fwd_i, turn_i, turn_cmd_i, pause_i, phase_i, tau, c, s, vx, vy, xs, ys,
                   layout, size_m, radius_m, step_m, thr_m, clear_m, can_skip):
     """How many steps from robot i's current step on are trivial for it, whatever the others do.
 
@@ -76,75 +110,53 @@ def trivial_steps(i, fsm, cmd, fwd, turn, turn_cmd, pause_ctr, phase, tau, xs, y
     in an unchanged forward or spin segment, never blocked and unable to read < d. For a forward
     segment the front sensors' wall distances shrink linearly (computed exactly, per sensor and
     wall); other robots are bounded by the centre gap closing at most one step length per step for
-    each robot. thr_m = (d + noise bound) in m, clear_m = thr_m + front sensor offset."""
-    st = fsm[i]
+    each robot. thr_m = (d + noise bound) in m, clear_m = thr_m + front sensor offset. Scalars of
+    robot i are passed by value: array arguments cost reference counting on every call."""
     if st == PAUSE:
-        return pause_ctr[i] if cmd[i] == STOP else 0
-    if st != RW or not can_skip or phase[i] == 0:
+        return pause_i if cmd_i == STOP else 0
+    if st != RW or not can_skip or phase_i == 0:
         return 0
-    k = tau - phase[i]
+    k = tau - phase_i
     moving = False
-    if fwd[i] > 0:
-        if cmd[i] != FORWARD:
+    if fwd_i > 0:
+        if cmd_i != FORWARD:
             return 0
-        k = min(k, fwd[i])
+        k = min(k, fwd_i)
         moving = True
-    elif turn[i] > 0:
-        if cmd[i] != turn_cmd[i]:
+    elif turn_i > 0:
+        if cmd_i != turn_cmd_i:
             return 0
-        k = min(k, turn[i])
+        k = min(k, turn_i)
     else:
         return 0
     eps = 1e-9
     x = xs[i]
     y = ys[i]
-    c = cos_th[i]
-    s = sin_th[i]
+    wall = min(min(x, y), min(size_m - x, size_m - y)) - eps
     if moving:
-        vx = seg_dx[i]
-        vy = seg_dy[i]
-        # the centre must stay inside [r, L - r]^2 for every move of the window
-        if vx < 0.0:
-            k = min(k, int((x - radius_m - eps) / -vx))
-        elif vx > 0.0:
-            k = min(k, int((size_m - radius_m - x - eps) / vx))
-        if vy < 0.0:
-            k = min(k, int((y - radius_m - eps) / -vy))
-        elif vy > 0.0:
-            k = min(k, int((size_m - radius_m - y - eps) / vy))
-        for q in range(4):
-            px = layout[q, 0]
-            py = layout[q, 1]
-            ox = x + px * c - py * s
-            oy = y + px * s + py * c
-            ux = c * layout[q, 2] - s * layout[q, 3]
-            uy = s * layout[q, 2] + c * layout[q, 3]
-            for axis in range(2):
-                u = ux if axis == 0 else uy
-                o = ox if axis == 0 else oy
-                v = vx if axis == 0 else vy
-                if u == 0.0:
-                    continue
-                dist0 = (size_m - o) / u if u > 0.0 else -o / u
-                if dist0 - eps < thr_m:
-                    return 0
-                rate = v / u  # distance along the ray lost per step
-                if rate > 0.0:
-                    k = min(k, int((dist0 - eps - thr_m) / rate) + 1)
-    elif min(min(x, y), min(size_m - x, size_m - y)) - eps < clear_m:
+        # cheap bound first: the centre's wall clearance shrinks by at most one step length per step
+        if wall < clear_m or int((wall - clear_m) / step_m) + 1 < k:
+            k = _forward_wall_limit(k, x, y, c, s, vx, vy, layout, size_m, radius_m, thr_m, eps)
+    elif wall < clear_m:
+        return 0
+    if k <= 0:
         return 0
     gap_m = clear_m + radius_m + eps
+    closing = 2.0 * step_m if moving else step_m
     for j in range(xs.shape[0]):
         if j == i:
             continue
         dx = x - xs[j]
         dy = y - ys[j]
-        gap = math.sqrt(dx * dx + dy * dy) - gap_m
+        reach = gap_m + closing * k
+        d2 = dx * dx + dy * dy
+        if d2 > reach * reach:
+            continue  # cannot constrain this window
+        gap = math.sqrt(d2) - gap_m
         if gap < 0.0:
             return 0
-        closing = 2.0 * step_m if moving else step_m
         k = min(k, int(gap / closing) + 1)
-    return max(k, 0)
+    return k
 
 
 @njit(cache=True)
@@ -526,8 +538,9 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                 if active[i]:
                     synced[i] = t + 1
                     next_event[i] = t + 1 + trivial_steps(
-                        i, fsm, cmd, fwd, turn, turn_cmd, pause_ctr, phase, tau, xs, ys, cos_th, sin_th,
-                        seg_dx, seg_dy, layout, size_m, radius_m, step_m, thr_m, clear_m, can_skip)
+                        i, fsm[i], cmd[i], fwd[i], turn[i], turn_cmd[i], pause_ctr[i], phase[i], tau, cos_th[i],
+                        sin_th[i], seg_dx[i], seg_dy[i], xs, ys, layout, size_m, radius_m, step_m, thr_m, clear_m,
+                        can_skip)
         else:
             t += 1
 
