@@ -13,14 +13,14 @@ pure function of the store's rows and the seed.
 from __future__ import annotations
 
 import math
-import os
-import uuid
 import warnings
 import zlib
 from pathlib import Path
 
 import numpy as np
 import polars as pl
+
+from abm.atomic import atomic_path
 from scipy.stats import mannwhitneyu
 
 from abm import fitness as _fitness
@@ -294,15 +294,8 @@ def format_table(summary: pl.DataFrame) -> str:
 
 
 def _atomic_write(path: Path, write) -> None:
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
-    try:
+    with atomic_path(path) as tmp:
         write(tmp)
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def write_summary(summary: pl.DataFrame, out_dir, *, title: str | None = None) -> tuple[Path, Path]:

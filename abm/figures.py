@@ -7,8 +7,6 @@ n_robots x penalty, with n_robots from the store and the penalty from the fitnes
 
 from __future__ import annotations
 
-import os
-import uuid
 from pathlib import Path
 
 import io
@@ -19,7 +17,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from abm import analysis
+from abm import analysis, atomic
 from abm.config import FitnessConfig
 
 # One colour per controller role, lighter shade for the baseline.
@@ -177,16 +175,7 @@ def figure6_histograms(root, campaign: str, *, fill_ratio: float = FIGURE6_FILL_
 
 
 def _save(fig: Figure, path: Path, dpi: int) -> None:
-    tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex}.tmp.png")
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(to_png(fig, dpi))
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    atomic.write_bytes(path, to_png(fig, dpi))
 
 
 def save_figures(root, campaign: str, out_dir, *, fitness: FitnessConfig | None = None,

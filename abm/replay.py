@@ -32,7 +32,6 @@ import os
 import re
 import sys
 import time
-import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -40,6 +39,7 @@ import numpy as np
 import rerun as rr
 
 from abm import api, store, validate
+from abm.atomic import atomic_path
 from abm import kernel as K
 from abm.config import ControllerConfig
 from abm.engine import BatchResult
@@ -431,13 +431,12 @@ def write_recording(res: BatchResult, b: int, path: str | os.PathLike, *, run_id
         raise ValueError("write_recording needs a BatchResult with series, readings and a radio log")
     stored = list(stored or [])
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
     every = int(res.series_every_steps)
     sc = res.scenario
     total = int(res.msg_count[b])
     logged = min(total, res.msg_log.shape[1])
     t0 = time.perf_counter()
-    try:
+    with atomic_path(path) as tmp:
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{run_id}-every{every}", send_properties=False)
         rec.set_log_time_enabled(False)
         rec.set_log_tick_enabled(False)
@@ -449,12 +448,6 @@ def write_recording(res: BatchResult, b: int, path: str | os.PathLike, *, run_id
             _log_radio(rec, res, b, logged)
             _log_decisions(rec, res, b)
         del rec
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     write_s = time.perf_counter() - t0
     final = res.final_decision[b]
     return Replay(

@@ -11,12 +11,12 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from abm.atomic import atomic_path
 from abm.errors import ConfigError
 from abm.pso.core import PSOParams, PSOState
 
@@ -63,24 +63,8 @@ def save(folder: str | os.PathLike, ckpt: Checkpoint) -> Path:
     arrays = {f"state.{k}": getattr(state, k) for k in PSOState.ARRAYS}
     arrays["meta"] = np.array(json.dumps(meta))
     final = path(folder)
-    tmp = folder / f".{FILENAME}.{uuid.uuid4().hex}.tmp"
-    try:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, final)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    try:  # make the rename itself durable
-        dir_fd = os.open(folder, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
-    except OSError:
-        pass
+    with atomic_path(final) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
     return final
 
 
