@@ -1,5 +1,6 @@
 """Benchmarks behind the speed claims: kernel single-threaded, batched on all cores, the plain-Python
-reference, and a second process's start-up with the numba cache warm. Ratios within one run are the
+reference, a second process's start-up with the numba cache warm, and (abm.bench_scaling) one PSO
+iteration's batch on executor=local vs executor=dask. Ratios within one run are the
 figures to trust on shared machines."""
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from pathlib import Path
 import numba
 
 from abm import api
-from abm.config import ControllerConfig, RunConfig
+from abm.config import BenchConfig, ControllerConfig, RunConfig
 from abm.engine import simulate
 from abm.scenario import Scenario
 
@@ -114,7 +115,15 @@ def write_json(out_dir: str, payload: dict) -> Path:
     return path
 
 
-def run_bench(cfg, presets: list[str], n_runs: int, ref_duration_s: float, out_dir: str, progress=print) -> dict:
+def run_bench(cfg, presets: list[str], n_runs: int, ref_duration_s: float, out_dir: str, progress=print,
+              bench: BenchConfig | None = None) -> dict:
+    """Kernel rows, start-up, and (behind `bench.scaling`, default on) the executor scaling section
+    of abm.bench_scaling; `bench` defaults to BenchConfig() on cfg's scenario."""
+    from abm import bench_scaling
+
+    if bench is None:
+        bench = BenchConfig(arena=cfg.arena, robot=cfg.robot, comms=cfg.comms, sim=cfg.sim, fitness=cfg.fitness)
+    bench_scaling.check(bench)
     rows = []
     for name in presets:
         progress(f"bench: {name} ...")
@@ -127,6 +136,9 @@ def run_bench(cfg, presets: list[str], n_runs: int, ref_duration_s: float, out_d
         "duration_s": cfg.sim.duration_s, "kernel": rows, "startup_s": startup,
     }
     payload["table"] = format_table(rows, startup)
+    if bench.scaling:
+        payload["scaling"] = bench_scaling.bench_scaling(bench, progress=progress)
+        payload["table"] += "\n\n" + bench_scaling.format_table(payload["scaling"])
     payload["path"] = str(write_json(out_dir, payload))
     return payload
 

@@ -127,7 +127,7 @@ class BenchConfig:
     scaling_runs: int = 150
     scaling_duration_s: float = 3600.0
     scaling_workers: int = 2
-    scaling_repeat: int = 2  # best of this many timings per executor
+    scaling_repeat: int = 2  # best of this many timings of local and of dask
     arena: ArenaConfig = field(default_factory=ArenaConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     comms: CommsConfig = field(default_factory=CommsConfig)

@@ -1,5 +1,7 @@
 # `abm evaluate`: the paper's evaluation grid (groups x fill ratios x seeds) into the store, then
 # summary.md / summary.parquet and Figures 4-6 in <out_dir>/<campaign>/. Resumable: stored runs are skipped.
+# Chunks of runs go to the executor group: local (process pool, default) | inline | dask (executor.address=tcp://HOST:PORT,
+# or a LocalCluster without one); only this process writes the store.
 defaults:
   - evaluate_schema
   - arena: default
@@ -11,6 +13,7 @@ defaults:
   - store: default
   - record: default
   - grid: paper
+  - executor: local
   - _self_
   - override hydra/job_logging: stdout
 

@@ -15,7 +15,7 @@ hydra_conf.register()
 
 @hydra.main(version_base=None, config_path=hydra_conf.CONF_DIR, config_name="bench")
 def main(cfg) -> None:
-    from abm import bench, validate
+    from abm import bench, bench_scaling, validate
 
     b = hydra_conf.to_object(cfg)
     run_cfg = RunConfig(arena=b.arena, robot=b.robot, comms=b.comms, sim=b.sim, fitness=b.fitness)
@@ -26,10 +26,11 @@ def main(cfg) -> None:
         if unknown:
             raise ConfigError("presets", unknown, f"must be among {sorted(bench.PRESETS)}")
         validate._num("n_runs", b.n_runs, 1, integer=True)
+        bench_scaling.check(b)
     except ConfigError as exc:
         print(f"abm bench: error: {exc}", file=sys.stderr)
         sys.exit(2)
     out = bench.run_bench(run_cfg, list(b.presets), b.n_runs, b.reference_duration_s, b.out_dir,
-                          progress=lambda m: print(m, file=sys.stderr))
+                          progress=lambda m: print(m, file=sys.stderr), bench=b)
     print(out["table"])
     print(f"json: {out['path']}")

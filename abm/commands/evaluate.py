@@ -2,10 +2,12 @@
 
 A grid is groups ("<u-|u+>/<controller preset>") x fill ratios x seeds, all of one duration. Every
 run's id is the engine's hash of its effective config and seed, so a campaign is resumable: runs
-already in the store are skipped, the rest are simulated in chunks of `sim.batch_size` runs (one
-batched engine call each) and each chunk's tables are written as soon as it is done, `runs` last.
-A kill loses at most the chunk in flight. The summary (`summary.md`, `summary.parquet`) and the
-figures are then made from the store only, into `<out_dir>/<campaign>/`.
+already in the store are skipped, the rest are simulated in chunks of at most `sim.batch_size` runs
+(one batched engine call each, one task of the `executor` group: `local` process pool, `inline`, or
+`dask`), and this process writes each chunk's tables as soon as its task completes, `runs` last.
+A kill loses at most the chunks in flight; a lost Dask worker loses nothing (its tasks are re-run
+elsewhere, and workers never write). The summary (`summary.md`, `summary.parquet`) and the figures
+are then made from the store only, into `<out_dir>/<campaign>/`.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import dataclasses
 import math
 import sys
 import time
+from concurrent.futures import FIRST_COMPLETED, Executor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,9 +24,10 @@ import hydra
 from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
-from abm import analysis, api, figures, hydra_conf, store, validate
+from abm import analysis, api, executors, figures, hydra_conf, store, validate
 from abm import config as C
 from abm.errors import ConfigError
+from abm.executors import ExecutorConfig
 
 FEEDBACK_MODES = {"u-": False, "u+": True}
 STORE_TABLES = ("runs", "robots", "decisions", "series")
@@ -57,6 +61,7 @@ class EvaluateConfig:
     store: C.StoreConfig = field(default_factory=C.StoreConfig)
     # series at 1 s of simulated time: belief and coverage over time (Figure 5)
     record: C.RecordConfig = field(default_factory=lambda: C.RecordConfig(series_every_s=1.0))
+    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
     progress: bool = True
 
 
@@ -64,6 +69,7 @@ def register() -> None:
     hydra_conf.register()
     cs = ConfigStore.instance()
     cs.store(name="grid_schema", group="grid", node=GridConfig)
+    cs.store(name="executor_schema", group="executor", node=ExecutorConfig)
     cs.store(name="evaluate_schema", node=EvaluateConfig)
 
 
@@ -139,11 +145,23 @@ def plan(cfg: EvaluateConfig) -> list[Job]:
     return jobs
 
 
-def check_store(cfg: EvaluateConfig) -> None:
+def check_store(cfg: EvaluateConfig, create: bool = True) -> None:
+    """Campaign name and table schemas; with `create`, also make the root and prove it writable."""
     store.check_campaign(cfg.campaign)
-    store.check_writable(cfg.store.root)
+    if create:
+        store.check_writable(cfg.store.root)
     for table in STORE_TABLES:
         store.check_schema(cfg.store.root, table)
+
+
+def pending(cfg: EvaluateConfig, jobs: list[Job], announce: bool = True) -> list[Job]:
+    """The jobs whose run id is not in the store yet (reads the store only)."""
+    stored = store.stored_run_ids(cfg.store.root, cfg.campaign)
+    todo = [j for j in jobs if j.run_id not in stored]
+    if announce:
+        print(f"abm evaluate: campaign {cfg.campaign!r}: {len(jobs)} runs in the grid, "
+              f"{len(jobs) - len(todo)} already stored, {len(todo)} to run", flush=True)
+    return todo
 
 
 def chunks(todo: list[Job], batch_size: int) -> list[list[Job]]:
@@ -165,30 +183,62 @@ def _progress_bar(total: int, cfg: EvaluateConfig, skipped: int):
                 postfix={"stored before": skipped} if skipped else None)
 
 
-def simulate(cfg: EvaluateConfig, jobs: list[Job]) -> int:
-    """Run every job whose id is not yet stored; returns how many ran."""
-    stored = store.stored_run_ids(cfg.store.root, cfg.campaign)
-    todo = [j for j in jobs if j.run_id not in stored]
-    print(f"abm evaluate: campaign {cfg.campaign!r}: {len(jobs)} runs in the grid, "
-          f"{len(jobs) - len(todo)} already stored, {len(todo)} to run", flush=True)
+def _check_chunk(tables, chunk: list[Job]) -> None:
+    got = tables["runs"]["run_id"].to_list()
+    expected = [j.run_id for j in chunk]
+    if got != expected:  # the engine and this plan must agree on ids, or resume breaks
+        raise RuntimeError(f"engine returned run ids {got[:3]}... for planned {expected[:3]}...")
+    labels = tables["runs"]["group"].to_list()
+    if labels != [j.group for j in chunk]:
+        raise RuntimeError(f"engine labelled groups {sorted(set(labels))}, planned "
+                           f"{sorted({j.group for j in chunk})}")
+
+
+def simulate(cfg: EvaluateConfig, jobs: list[Job], executor: Executor | None = None,
+             todo: list[Job] | None = None) -> int:
+    """Run every job whose id is not yet stored, as chunks on `executor` (default: the one of
+    `cfg.executor`, opened and closed here); this process writes each chunk's tables as its task
+    completes. Returns how many ran."""
+    if todo is None:
+        todo = pending(cfg, jobs)
     if not todo:
         return 0
+    if executor is None:
+        with executors.make_executor(cfg.executor, threads=cfg.sim.threads) as ex:
+            return simulate(cfg, jobs, ex, todo)
+    # coarse chunks, but at least one per task slot so every worker has work
+    size = max(1, min(int(cfg.sim.batch_size), math.ceil(len(todo) / executors.slots(executor))))
+    threads = executors.task_threads(cfg.executor, cfg.sim.threads)
+    queue = iter(chunks(todo, size))
+    inflight: dict = {}
+
+    def top_up() -> None:  # keep every slot busy with one chunk queued behind it, never more in memory
+        window = 1 if isinstance(executor, executors.InlineExecutor) else 2 * executors.slots(executor)
+        while len(inflight) < window:
+            chunk = next(queue, None)
+            if chunk is None:
+                return
+            rc = run_config(cfg, chunk[0].fill_ratio)
+            fut = executor.submit(executors.run_batch_task, rc, [j.seed for j in chunk],
+                                  [j.controller for j in chunk], cfg.record.series_every_s, threads)
+            inflight[fut] = chunk
+
     bar = _progress_bar(len(todo), cfg, len(jobs) - len(todo))
     try:
-        for chunk in chunks(todo, int(cfg.sim.batch_size)):
-            rc = run_config(cfg, chunk[0].fill_ratio)
-            tables = api.run_batch(rc, [j.seed for j in chunk], [j.controller for j in chunk],
-                                   series_every_s=cfg.record.series_every_s)
-            got = tables["runs"]["run_id"].to_list()
-            expected = [j.run_id for j in chunk]
-            if got != expected:  # the engine and this plan must agree on ids, or resume breaks
-                raise RuntimeError(f"engine returned run ids {got[:3]}... for planned {expected[:3]}...")
-            labels = tables["runs"]["group"].to_list()
-            if labels != [j.group for j in chunk]:
-                raise RuntimeError(f"engine labelled groups {sorted(set(labels))}, planned "
-                                   f"{sorted({j.group for j in chunk})}")
-            store.write_tables(cfg.store.root, cfg.campaign, tables)
-            bar.update(len(chunk))
+        top_up()
+        while inflight:
+            done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+            for fut in done:  # as they complete, in whatever order
+                chunk = inflight.pop(fut)
+                tables = fut.result()
+                _check_chunk(tables, chunk)
+                store.write_tables(cfg.store.root, cfg.campaign, tables)
+                bar.update(len(chunk))
+            top_up()
+    except BaseException:
+        for fut in inflight:
+            fut.cancel()
+        raise
     finally:
         bar.close()
     return len(todo)
@@ -211,15 +261,24 @@ def report(cfg: EvaluateConfig, jobs: list[Job]) -> Path:
 
 
 def evaluate(cfg: EvaluateConfig) -> Path | None:
-    """The whole command on a plain config: validate, check the store, run what is missing, report."""
+    """The whole command on a plain config: validate, check the store, open the executor (a Dask
+    scheduler that cannot be reached fails here, before anything is written), run what is missing,
+    report."""
     jobs = plan(cfg)
-    check_store(cfg)
-    if cfg.report:
-        store.check_writable(Path(cfg.out_dir) / cfg.campaign)
+    executors.check_executor(cfg.executor)
+    check_store(cfg, create=False)
+    todo = pending(cfg, jobs)
     t0 = time.perf_counter()
-    n = simulate(cfg, jobs)
-    if n:
+    if todo:
+        with executors.make_executor(cfg.executor, threads=cfg.sim.threads) as ex:
+            check_store(cfg)
+            if cfg.report:
+                store.check_writable(Path(cfg.out_dir) / cfg.campaign)
+            print(f"abm evaluate: executor {executors.describe(ex)}", flush=True)
+            n = simulate(cfg, jobs, ex, todo)
         print(f"abm evaluate: {n} runs in {time.perf_counter() - t0:.1f} s", flush=True)
+    elif cfg.report:
+        store.check_writable(Path(cfg.out_dir) / cfg.campaign)
     return report(cfg, jobs) if cfg.report else None
 
 

@@ -15,7 +15,6 @@ anything is written.
 from __future__ import annotations
 
 import dataclasses
-import os
 import re
 import sys
 from pathlib import Path
@@ -33,7 +32,7 @@ from abm.errors import ConfigError
 from abm.pso import checkpoint, core, figure, history
 from abm.pso.config import (EMPIRICAL_PARTICLE, OBJECTIVES, PARAM_NAMES, ExecutorConfig, OptimizeConfig,
                             PSOConfig, check_executor, params_from_config)
-from abm.pso.executor import evaluate_batched, make_executor, n_workers
+from abm.executors import evaluate_batched, make_executor, slots, task_threads
 from abm.pso.objectives import NoisyFunction, SwarmObjective
 
 # Keys that never change an optimization's result: left out of the config hash, free on resume.
@@ -75,9 +74,8 @@ def make_objective(cfg: OptimizeConfig, params: core.PSOParams):
     if obj.name not in OBJECTIVES:
         raise ConfigError("objective.name", obj.name, f"one of {list(OBJECTIVES)}")
     if obj.name == "swarm":
-        threads = cfg.sim.threads
-        if threads is None and cfg.executor.kind == "local":  # share the cores among the workers
-            threads = max(1, (os.cpu_count() or 1) // n_workers(cfg.executor))
+        # local: share the cores among the workers; dask: one numba thread per task
+        threads = task_threads(cfg.executor, cfg.sim.threads)
         return SwarmObjective(run_config(cfg), feedback=cfg.controller.feedback, threads=threads)
     if len(obj.optimum) != params.dim:
         raise ConfigError("objective.optimum", list(obj.optimum), f"needs {params.dim} values")
@@ -162,10 +160,17 @@ def prepare(cfg: OptimizeConfig, overrides: list[str] | None = None):
 
 def optimize(cfg: OptimizeConfig, overrides: list[str] | None = None, out=None) -> dict:
     """Run (or continue) one optimization; returns a summary dict (also printed)."""
-    from tqdm import tqdm
-
     out = sys.stdout if out is None else out
     cfg, params, folder, ck = prepare(cfg, overrides)
+    # the executor first: a Dask scheduler that cannot be reached fails before anything is written
+    executor = make_executor(cfg.executor, threads=cfg.sim.threads, warm=cfg.objective.name == "swarm")
+    with executor:
+        return _optimize(cfg, params, folder, ck, executor, out)
+
+
+def _optimize(cfg: OptimizeConfig, params: core.PSOParams, folder: Path, ck, executor, out) -> dict:
+    from tqdm import tqdm
+
     root = store.check_writable(cfg.store.root)
     chash = checkpoint.config_hash(effective_config(cfg))
     if ck is None:
@@ -184,28 +189,27 @@ def optimize(cfg: OptimizeConfig, overrides: list[str] | None = None, out=None) 
         _write_history(root, cfg.campaign, opt_id, state, only_missing=True)
 
     objective = make_objective(cfg, params)
-    workers = n_workers(cfg.executor)
-    with make_executor(cfg.executor) as executor:
-        bar = tqdm(total=params.n_iterations, initial=state.iteration, desc=f"pso {cfg.pso.name}", unit="it",
-                   disable=not cfg.progress, file=sys.stderr, dynamic_ncols=True)
-        with bar:
-            if state.iteration > 0:
-                bar.set_postfix_str(f"gbest {state.gbest_fitness:.2f}")
-            while not core.done(params, state):
-                positions, seeds, _ = core.ask(params, state)
-                fitness = evaluate_batched(executor, workers, objective, positions, seeds)
-                state = core.tell(params, state, fitness)
-                checkpoint.save(folder, dataclasses.replace(ck, state=state, meta=meta))
-                _write_history(root, cfg.campaign, opt_id, state, only_missing=False)
-                bar.set_postfix_str(f"gbest {state.gbest_fitness:.2f}")
-                bar.update(1)
-        summary = {"folder": str(folder), "optimization_id": opt_id, "state": state,
-                   "gbest_position": state.gbest_position, "gbest_fitness": state.gbest_fitness}
-        if cfg.pso.n_validation_seeds > 0:
-            summary["validation"] = validate_candidates(cfg, params, state, opt_id, root, executor, workers, objective)
-            if not meta.get("validated"):
-                meta["validated"] = True
-                checkpoint.save(folder, dataclasses.replace(ck, state=state, meta=meta))
+    workers = slots(executor)
+    bar = tqdm(total=params.n_iterations, initial=state.iteration, desc=f"pso {cfg.pso.name}", unit="it",
+               disable=not cfg.progress, file=sys.stderr, dynamic_ncols=True)
+    with bar:
+        if state.iteration > 0:
+            bar.set_postfix_str(f"gbest {state.gbest_fitness:.2f}")
+        while not core.done(params, state):
+            positions, seeds, _ = core.ask(params, state)
+            fitness = evaluate_batched(executor, workers, objective, positions, seeds)
+            state = core.tell(params, state, fitness)
+            checkpoint.save(folder, dataclasses.replace(ck, state=state, meta=meta))
+            _write_history(root, cfg.campaign, opt_id, state, only_missing=False)
+            bar.set_postfix_str(f"gbest {state.gbest_fitness:.2f}")
+            bar.update(1)
+    summary = {"folder": str(folder), "optimization_id": opt_id, "state": state,
+               "gbest_position": state.gbest_position, "gbest_fitness": state.gbest_fitness}
+    if cfg.pso.n_validation_seeds > 0:
+        summary["validation"] = validate_candidates(cfg, params, state, opt_id, root, executor, workers, objective)
+        if not meta.get("validated"):
+            meta["validated"] = True
+            checkpoint.save(folder, dataclasses.replace(ck, state=state, meta=meta))
     fig = figure.figure3(root, cfg.campaign, opt_id, folder / FIGURE,
                          title=f"PSO progression ({cfg.pso.name}, feedback={cfg.controller.feedback}): {opt_id}")
     summary["figure"] = str(fig)

@@ -1,5 +1,7 @@
-"""Config schemas of `abm optimize`: the `pso` and `executor` groups, the cheap test objectives, and
-the primary `optimize` config; `params_from_config` turns a PSOConfig into core.PSOParams."""
+"""Config schemas of `abm optimize`: the `pso` group, the cheap test objectives, and the primary
+`optimize` config; `params_from_config` turns a PSOConfig into core.PSOParams. The `executor`
+group (ExecutorConfig, check_executor) is shared with `abm evaluate` and lives in abm.executors;
+it is re-exported here."""
 
 from __future__ import annotations
 
@@ -8,6 +10,7 @@ from typing import Optional
 
 from abm import config as C
 from abm.errors import ConfigError
+from abm.executors import EXECUTORS, ExecutorConfig, check_executor  # noqa: F401 - the shared `executor` group
 from abm.pso.core import PSOParams
 
 EMPIRICAL_PARTICLE = (282.0, 564.0, 50.0, 0.0)  # the paper's p = (tau, s, d, h)
@@ -15,7 +18,6 @@ OPTIMUM_U_MINUS = (56.0, 178.0, 29.0, 17.0)  # the paper's p*_{u-}
 PARAM_NAMES = ("tau", "s", "d_mm", "h")
 BOUNDS = ("paper", "code")
 OBJECTIVES = ("swarm", "sphere", "rastrigin")
-EXECUTORS = ("local", "inline")
 
 
 @dataclass
@@ -42,15 +44,6 @@ class PSOConfig:
     n_validate_candidates: int = 3  # best distinct candidates re-validated on held-out seeds
     n_validation_seeds: int = 100  # 0: no validation
     validation_seed_start: int = 1_000_000  # held-out seeds; training seeds must stay below
-
-
-@dataclass
-class ExecutorConfig:
-    """The `executor` group: where an iteration's evaluations run."""
-
-    kind: str = "local"  # local: process pool on this machine | inline: in this process
-    workers: Optional[int] = None  # None: os.cpu_count()
-    mp_context: str = "spawn"  # spawn | forkserver (fork is unsafe with numba's threads)
 
 
 @dataclass
@@ -125,12 +118,3 @@ def params_from_config(cfg: PSOConfig, gamma: float) -> PSOParams:
         init_particle=None if cfg.init_particle is None else tuple(cfg.init_particle),
         seed_limit=cfg.validation_seed_start if cfg.n_validation_seeds > 0 else None,
     )
-
-
-def check_executor(cfg: ExecutorConfig) -> None:
-    if cfg.kind not in EXECUTORS:
-        raise ConfigError("executor.kind", cfg.kind, f"one of {list(EXECUTORS)}")
-    if cfg.workers is not None and cfg.workers < 1:
-        raise ConfigError("executor.workers", cfg.workers, "must be >= 1 or null (all cores)")
-    if cfg.mp_context not in ("spawn", "forkserver"):
-        raise ConfigError("executor.mp_context", cfg.mp_context, "one of ['spawn', 'forkserver']")
