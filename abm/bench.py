@@ -17,6 +17,7 @@ from pathlib import Path
 import numba
 
 from abm import api
+from abm import kernel as K
 from abm.config import BenchConfig, ControllerConfig, RunConfig
 from abm.engine import simulate
 from abm.scenario import Scenario
@@ -56,10 +57,15 @@ def bench_kernel(cfg: RunConfig, ctrl: ControllerConfig, n_runs: int, ref_durati
     sc = Scenario.from_config(cfg)
     n, steps = sc.robot.n, sc.n_steps
     cores = numba.config.NUMBA_NUM_THREADS
-    simulate(sc, ctrl, [0], threads=1)  # compile / load cache
-    single = _time(lambda: simulate(sc, ctrl, list(range(n_runs)), threads=1))
+    seeds = list(range(n_runs))
+    for kernel in ("stepped", "events"):
+        simulate(sc, ctrl, [0], threads=1, kernel=kernel)  # compile / load cache
+    single = _time(lambda: simulate(sc, ctrl, seeds, threads=1, kernel="stepped"))
+    t0 = time.perf_counter()
+    ev = simulate(sc, ctrl, seeds, threads=1, kernel="events")
+    events = time.perf_counter() - t0
     n_batch = n_runs * cores
-    batched = _time(lambda: simulate(sc, ctrl, list(range(n_batch)), threads=cores))
+    batched = _time(lambda: simulate(sc, ctrl, list(range(n_batch)), threads=cores, kernel="stepped"))
     row = {
         "preset": ctrl.name, "robots": n, "steps": steps, "cores": cores,
         "s_per_run_1thread": single / n_runs,
@@ -67,6 +73,9 @@ def bench_kernel(cfg: RunConfig, ctrl: ControllerConfig, n_runs: int, ref_durati
         "s_per_run_batched": batched / n_batch,
         "robot_steps_per_s_batched": n * steps * n_batch / batched,
         "batch_scaling": (single / n_runs) / (batched / n_batch),
+        "events_s_per_run_1thread": events / n_runs,
+        "events_vs_stepped": single / events,
+        "events_share_stepped": float(ev.robot_int[..., K.R_STEPPED].sum() / (n * steps * n_runs)),
     }
     ref = _reference_module()
     if ref is not None and ref_duration_s > 0:
@@ -90,16 +99,19 @@ def bench_startup(repeat: int = 3) -> float:
 
 def format_table(rows: list[dict], startup_s: float) -> str:
     head = (f"{'preset':<20} {'s/run 1T':>9} {'Mrs/s 1T':>9} {'s/run all':>10} {'Mrs/s all':>10} "
-            f"{'scaling':>8} {'ref Mrs/s':>10} {'kernel/ref':>11}")
+            f"{'scaling':>8} {'ref Mrs/s':>10} {'kernel/ref':>11} {'events s/run':>13} {'ev/stepped':>11} "
+            f"{'ev share':>9}")
     lines = [head, "-" * len(head)]
     for r in rows:
         lines.append(
             f"{r['preset']:<20} {r['s_per_run_1thread']:>9.3f} {r['robot_steps_per_s_1thread'] / 1e6:>9.2f} "
             f"{r['s_per_run_batched']:>10.3f} {r['robot_steps_per_s_batched'] / 1e6:>10.2f} "
             f"{r['batch_scaling']:>7.2f}x {r.get('reference_robot_steps_per_s', float('nan')) / 1e6:>10.4f} "
-            f"{r.get('kernel_vs_reference', float('nan')):>10.0f}x")
+            f"{r.get('kernel_vs_reference', float('nan')):>10.0f}x {r['events_s_per_run_1thread']:>13.3f} "
+            f"{r['events_vs_stepped']:>10.2f}x {r['events_share_stepped']:>9.2f}")
     lines.append(f"second-process start-up with warm numba cache: {startup_s:.2f} s "
-                 f"(cores: {numba.config.NUMBA_NUM_THREADS}; Mrs/s = million robot-steps per second)")
+                 f"(cores: {numba.config.NUMBA_NUM_THREADS}; Mrs/s = million robot-steps per second; 'ev' = "
+                 "sim.kernel=events, 'ev share' = robot-steps it still takes one by one)")
     return "\n".join(lines)
 
 
