@@ -6,6 +6,7 @@ figures to trust on shared machines."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import json
 import os
 import platform
@@ -87,6 +88,37 @@ def bench_kernel(cfg: RunConfig, ctrl: ControllerConfig, n_runs: int, ref_durati
     return row
 
 
+def swarm_scenario(cfg: RunConfig, n: int, duration_s: float) -> Scenario:
+    """n robots at the paper's density (4 per m^2) with 6.25 cm tiles: conf/swarm/n<N>.yaml."""
+    tiles = int(round(cfg.arena.tiles * math.sqrt(n / cfg.robot.n)))
+    arena = dataclasses.replace(cfg.arena, tiles=tiles, size_m=tiles * cfg.arena.size_m / cfg.arena.tiles)
+    robot = dataclasses.replace(cfg.robot, n=n, placement="sequential" if n > cfg.robot.n else cfg.robot.placement)
+    return Scenario(arena, robot, cfg.comms, dataclasses.replace(cfg.sim, duration_s=duration_s), cfg.fitness)
+
+
+def bench_swarm_sizes(cfg: RunConfig, sizes, duration_s: float, ctrl: ControllerConfig) -> list[dict]:
+    """Single-threaded cost per robot-step of the stepped kernel as the swarm grows at constant density."""
+    rows = []
+    for n in sizes:
+        sc = swarm_scenario(cfg, int(n), duration_s)
+        simulate(sc, ctrl, [0], threads=1, kernel="stepped")
+        t = _time(lambda: simulate(sc, ctrl, [1], threads=1, kernel="stepped"))
+        rows.append({"robots": int(n), "arena_m": sc.arena.size_m, "steps": sc.n_steps,
+                     "ns_per_robot_step": t / (n * sc.n_steps) * 1e9})
+    base = rows[0]["ns_per_robot_step"] if rows else float("nan")
+    for r in rows:
+        r["vs_first"] = r["ns_per_robot_step"] / base
+    return rows
+
+
+def format_swarm_table(rows: list[dict]) -> str:
+    lines = [f"{'robots':>7} {'arena (m)':>10} {'ns/robot-step':>14} {'vs first':>9}", "-" * 43]
+    for r in rows:
+        lines.append(f"{r['robots']:>7} {r['arena_m']:>10.3f} {r['ns_per_robot_step']:>14.1f} {r['vs_first']:>8.2f}x")
+    lines.append("(stepped kernel, 1 thread, constant density; neighbour loops are O(n): no cell list yet)")
+    return "\n".join(lines)
+
+
 def bench_startup(repeat: int = 3) -> float:
     """Seconds for a fresh process to import abm and finish a 1 s run (numba cache already on disk)."""
     subprocess.run([sys.executable, "-c", _STARTUP], check=True, capture_output=True)  # fill the cache
@@ -148,6 +180,10 @@ def run_bench(cfg, presets: list[str], n_runs: int, ref_duration_s: float, out_d
         "duration_s": cfg.sim.duration_s, "kernel": rows, "startup_s": startup,
     }
     payload["table"] = format_table(rows, startup)
+    if bench.swarm_sizes:
+        progress("bench: swarm sizes ...")
+        payload["swarm_sizes"] = bench_swarm_sizes(cfg, bench.swarm_sizes, bench.swarm_duration_s, PRESETS[presets[0]])
+        payload["table"] += "\n\n" + format_swarm_table(payload["swarm_sizes"])
     if bench.scaling:
         payload["scaling"] = bench_scaling.bench_scaling(bench, progress=progress)
         payload["table"] += "\n\n" + bench_scaling.format_table(payload["scaling"])

@@ -36,6 +36,7 @@ class RobotConfig:
     sensor_range_mm: float = 150.0
     sensor_noise_mm: float = 2.0
     heading: str = "cardinal"  # cardinal (0/90/180/270 deg, chiu2023) | uniform
+    placement: str = "redraw_all"  # redraw_all (SPEC 2: redraw the whole set) | sequential (large swarms)
     max_placement_draws: int = 10_000
 
 
@@ -128,6 +129,8 @@ class BenchConfig:
     scaling_duration_s: float = 3600.0
     scaling_workers: int = 2
     scaling_repeat: int = 2  # best of this many timings of local and of dask
+    swarm_sizes: list[int] = field(default_factory=lambda: [4, 20, 100, 1000])  # [] to skip
+    swarm_duration_s: float = 20.0  # simulated seconds per swarm-size timing
     arena: ArenaConfig = field(default_factory=ArenaConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     comms: CommsConfig = field(default_factory=CommsConfig)

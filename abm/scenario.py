@@ -99,20 +99,37 @@ def tile_pattern(sc: Scenario, seed: int) -> np.ndarray:
     return white
 
 
+def _place_sequential(gen, n, lo, hi, min_d, max_draws):
+    """Robots one at a time, each redrawn until it overlaps none placed before (None if impossible)."""
+    xy = np.empty((n, 2))
+    for i in range(n):
+        for _ in range(max_draws):
+            p = gen.uniform(lo, hi, size=2)
+            if i == 0 or (((xy[:i] - p) ** 2).sum(-1) >= min_d * min_d).all():
+                xy[i] = p
+                break
+        else:
+            return None
+    return xy
+
+
 def initial_poses(sc: Scenario, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Centres uniform on [margin, size - margin]^2, the whole set redrawn until no two bodies overlap."""
+    """Centres uniform on [margin, size - margin]^2, the whole set redrawn until no two bodies overlap
+    (robot.placement=sequential: one robot at a time, for swarms where a whole-set redraw never succeeds)."""
     r, a = sc.robot, sc.arena
     gen = np.random.default_rng(seed_sequence(seed, SPAWN_POSES))
     lo, hi = a.margin_m, a.size_m - a.margin_m
     min_d = 2.0 * r.radius_m
-    for _ in range(r.max_placement_draws):
+    xy = _place_sequential(gen, r.n, lo, hi, min_d, r.max_placement_draws) if r.placement == "sequential" else None
+    for _ in range(r.max_placement_draws if xy is None else 0):
         xy = gen.uniform(lo, hi, size=(r.n, 2))
         diff = xy[:, None, :] - xy[None, :, :]
         d2 = (diff**2).sum(-1)
         np.fill_diagonal(d2, np.inf)
         if d2.min() >= min_d * min_d:
             break
-    else:
+        xy = None
+    if xy is None:
         raise ConfigError(
             "robot.n", r.n,
             f"cannot be placed without overlap in [{lo:g}, {hi:g}]^2 m after {r.max_placement_draws} draws "

@@ -9,6 +9,7 @@ from abm.errors import ConfigError
 
 PATTERNS = ("random",)
 HEADINGS = ("cardinal", "uniform")
+PLACEMENTS = ("redraw_all", "sequential")
 
 
 def _num(key, value, lo=None, hi=None, lo_open=False, hi_open=False, integer=False, allowed=None):
@@ -50,6 +51,8 @@ def check_robot(r: RobotConfig) -> None:
     _num("robot.max_placement_draws", r.max_placement_draws, 1, integer=True)
     if r.heading not in HEADINGS:
         raise ConfigError("robot.heading", r.heading, f"must be one of {list(HEADINGS)}")
+    if r.placement not in PLACEMENTS:
+        raise ConfigError("robot.placement", r.placement, f"must be one of {list(PLACEMENTS)}")
 
 
 def check_controller(c: ControllerConfig, robot: RobotConfig, prefix: str = "controller") -> None:

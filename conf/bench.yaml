@@ -6,6 +6,7 @@ defaults:
   - comms: default
   - sim: default
   - fitness: chiu2023
+  - swarm: canonical
   - _self_
   - override hydra/job_logging: stdout
 

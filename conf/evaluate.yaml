@@ -14,6 +14,7 @@ defaults:
   - record: default
   - grid: paper
   - executor: local
+  - swarm: canonical
   - _self_
   - override hydra/job_logging: stdout
 

@@ -12,6 +12,7 @@ defaults:
   - store: default
   - pso: noise_resistant
   - executor: local
+  - swarm: canonical
   - _self_
   - override hydra/job_logging: stdout
 

@@ -11,6 +11,7 @@ defaults:
   - fitness: chiu2023
   - store: default
   - record: default
+  - swarm: canonical
   - _self_
   - override hydra/job_logging: stdout
 

@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import numpy as np
@@ -52,3 +53,39 @@ def test_seed_fixes_pattern_and_poses():
     assert (tile_pattern(sc, 3) == tile_pattern(sc, 3)).all()
     assert not (tile_pattern(sc, 3) == tile_pattern(sc, 4)).all()
     np.testing.assert_array_equal(initial_poses(sc, 7)[0], initial_poses(sc, 7)[0])
+
+
+def test_sequential_placement_for_large_swarms():
+    from abm.bench import swarm_scenario
+
+    sc = swarm_scenario(make_cfg(), 1000, 10.0)
+    assert sc.arena.tiles == 253 and sc.arena.size_m == 253 * 0.0625  # conf/swarm/n1000.yaml
+    x, y, _ = initial_poses(sc, 0)
+    pts = np.stack([x, y], 1)
+    d2 = ((pts[:, None] - pts[None]) ** 2).sum(-1) + np.eye(1000)
+    assert d2.min() >= 0.03**2
+    assert x.min() >= 0.05 and x.max() <= sc.arena.size_m - 0.05
+    # the whole-set redraw of SPEC 2 cannot place this swarm at all
+    whole = Scenario(sc.arena, dataclasses.replace(sc.robot, placement="redraw_all", max_placement_draws=50),
+                     sc.comms, sc.sim, sc.fitness)
+    with pytest.raises(ConfigError, match="robot.n=1000"):
+        initial_poses(whole, 0)
+
+
+def test_swarm_presets_compose_for_every_verb():
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from abm import hydra_conf
+    from abm.cli import conf_dir
+
+    hydra_conf.register()
+    import abm.commands.evaluate  # noqa: F401  (registers its schemas)
+    import abm.commands.optimize  # noqa: F401
+
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base=None):
+        for verb in ("run", "evaluate", "optimize", "replay"):
+            cfg = OmegaConf.to_object(compose(config_name=verb, overrides=["swarm=n100"]))
+            assert (cfg.robot.n, cfg.arena.size_m, cfg.arena.tiles, cfg.robot.placement) == (100, 5.0, 80, "sequential")
+            assert cfg.arena.size_m / cfg.arena.tiles == 0.0625
+        assert OmegaConf.to_object(compose(config_name="run")).robot.n == 4

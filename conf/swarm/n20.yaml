@@ -1,0 +1,8 @@
+# @package _global_
+# 20 robots at the paper's density (4 per m^2), tiles kept at 6.25 cm
+robot:
+  n: 20
+  placement: sequential
+arena:
+  size_m: 2.25
+  tiles: 36
