@@ -96,12 +96,9 @@ class RecordConfig:
 
 
 @dataclass
-class RunConfig:
-    """`abm run`: n_seeds runs of one config."""
+class ScenarioGroups:
+    """The config groups every simulating verb shares (run, evaluate, optimize, replay)."""
 
-    seed: int = 0
-    n_seeds: int = 10
-    campaign: str = "default"
     arena: ArenaConfig = field(default_factory=ArenaConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
@@ -109,6 +106,15 @@ class RunConfig:
     sim: SimConfig = field(default_factory=SimConfig)
     fitness: FitnessConfig = field(default_factory=FitnessConfig)
     store: StoreConfig = field(default_factory=StoreConfig)
+
+
+@dataclass
+class RunConfig(ScenarioGroups):
+    """`abm run`: n_seeds runs of one config."""
+
+    seed: int = 0
+    n_seeds: int = 10
+    campaign: str = "default"
     record: RecordConfig = field(default_factory=RecordConfig)
     progress: bool = True
 

@@ -43,7 +43,7 @@ class GridConfig:
 
 
 @dataclass
-class EvaluateConfig:
+class EvaluateConfig(C.ScenarioGroups):
     seed: int = 0
     n_seeds: int = 100
     campaign: str = "paper"
@@ -52,13 +52,6 @@ class EvaluateConfig:
     n_boot: int = 2000  # bootstrap resamples for the 95 % intervals
     boot_seed: int = 0
     grid: GridConfig = field(default_factory=GridConfig)
-    arena: C.ArenaConfig = field(default_factory=C.ArenaConfig)
-    robot: C.RobotConfig = field(default_factory=C.RobotConfig)
-    controller: C.ControllerConfig = field(default_factory=C.ControllerConfig)
-    comms: C.CommsConfig = field(default_factory=C.CommsConfig)
-    sim: C.SimConfig = field(default_factory=C.SimConfig)
-    fitness: C.FitnessConfig = field(default_factory=C.FitnessConfig)
-    store: C.StoreConfig = field(default_factory=C.StoreConfig)
     # series at 1 s of simulated time: belief and coverage over time (Figure 5)
     record: C.RecordConfig = field(default_factory=lambda: C.RecordConfig(series_every_s=1.0))
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)

@@ -58,7 +58,7 @@ class ObjectiveConfig:
 
 
 @dataclass
-class OptimizeConfig:
+class OptimizeConfig(C.ScenarioGroups):
     """`abm optimize`: PSO of (tau, s, d, h) on the swarm's fitness at arena.fill_ratio."""
 
     seed: int = 0  # seeds the optimizer's generator
@@ -66,13 +66,6 @@ class OptimizeConfig:
     resume: Optional[str] = None  # a run folder to continue from its checkpoint
     out_dir: str = "outputs/optimize/default"
     progress: bool = True
-    arena: C.ArenaConfig = field(default_factory=C.ArenaConfig)
-    robot: C.RobotConfig = field(default_factory=C.RobotConfig)
-    controller: C.ControllerConfig = field(default_factory=C.ControllerConfig)
-    comms: C.CommsConfig = field(default_factory=C.CommsConfig)
-    sim: C.SimConfig = field(default_factory=C.SimConfig)
-    fitness: C.FitnessConfig = field(default_factory=C.FitnessConfig)
-    store: C.StoreConfig = field(default_factory=C.StoreConfig)
     pso: PSOConfig = field(default_factory=PSOConfig)
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
     objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
