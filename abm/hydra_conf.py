@@ -6,6 +6,8 @@ is type-checked against its schema. Only CLI modules import this.
 
 from __future__ import annotations
 
+import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 from hydra.core.config_store import ConfigStore
@@ -39,6 +41,19 @@ def register() -> None:
     cs.store(name="run_schema", node=C.RunConfig)
     cs.store(name="bench_schema", node=C.BenchConfig)
     _registered = True
+
+
+@contextmanager
+def bad_input_exits(verb: str):
+    """Bad input (ConfigError, StoreError) -> `abm <verb>: error: <one line>` on stderr, exit 2."""
+    from abm.errors import ConfigError
+    from abm.store import StoreError
+
+    try:
+        yield
+    except (ConfigError, StoreError) as exc:
+        print(f"abm {verb}: error: {exc}", file=sys.stderr)
+        sys.exit(2)
 
 
 def to_object(cfg):

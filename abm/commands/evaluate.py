@@ -280,11 +280,8 @@ register()
 
 @hydra.main(version_base=None, config_path=hydra_conf.CONF_DIR, config_name="evaluate")
 def main(dcfg) -> None:
-    try:
+    with hydra_conf.bad_input_exits("evaluate"):
         evaluate(hydra_conf.to_object(dcfg))
-    except (ConfigError, store.StoreError) as exc:
-        print(f"abm evaluate: error: {exc}", file=sys.stderr)
-        sys.exit(2)
 
 
 if __name__ == "__main__":

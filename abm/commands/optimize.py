@@ -255,12 +255,8 @@ def validate_candidates(cfg: OptimizeConfig, params: core.PSOParams, state: core
 def main(cfg) -> None:
     from hydra.core.hydra_config import HydraConfig
 
-    try:
-        obj = OmegaConf.to_object(cfg)
-        optimize(obj, list(HydraConfig.get().overrides.task))
-    except (ConfigError, store.StoreError) as exc:
-        print(f"abm optimize: error: {exc}", file=sys.stderr)
-        sys.exit(2)
+    with abm.hydra_conf.bad_input_exits("optimize"):
+        optimize(OmegaConf.to_object(cfg), list(HydraConfig.get().overrides.task))
 
 
 if __name__ == "__main__":

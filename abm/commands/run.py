@@ -11,7 +11,6 @@ from tqdm import tqdm
 
 from abm import api, hydra_conf, store
 from abm.config import RunConfig
-from abm.errors import ConfigError
 from abm.summary import format_summary, run_summary
 
 hydra_conf.register()
@@ -66,8 +65,5 @@ def run(cfg: RunConfig) -> dict:
 
 @hydra.main(version_base=None, config_path=hydra_conf.CONF_DIR, config_name="run")
 def main(cfg) -> None:
-    try:
+    with hydra_conf.bad_input_exits("run"):
         run(hydra_conf.to_object(cfg))
-    except (ConfigError, store.StoreError) as exc:
-        print(f"abm run: error: {exc}", file=sys.stderr)
-        sys.exit(2)
