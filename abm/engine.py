@@ -13,6 +13,7 @@ import numba
 import numpy as np
 
 from abm import kernel as K
+from abm import kernel_async as KA
 from abm.config import ControllerConfig
 from abm.fitness import fitness_from_log
 from abm.scenario import Scenario, controller_arrays, initial_poses, run_key, tile_pattern
@@ -132,7 +133,8 @@ def simulate(scenario: Scenario, controllers: list[ControllerConfig] | Controlle
             msg_log = np.zeros((b, msg_capacity, K.N_M), np.int64)
             msg_count = np.zeros(b, np.int64)
             covered = np.zeros(b, np.int64)
-            K.simulate_batch(white, x0, y0, th0, keys, ci, cf, phys, dims, layout, correct, out_ri, out_rf,
+            batch = KA.simulate_batch if kernel == "events" else K.simulate_batch
+            batch(white, x0, y0, th0, keys, ci, cf, phys, dims, layout, correct, out_ri, out_rf,
                              dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec, ser_cov, ser_read,
                              msg_log, msg_count, covered)
             if b == 0 or out_ri[..., K.R_N_DEC].max() <= dec_cap:

@@ -68,9 +68,8 @@ def _read(layout, k, i, x, y, c, s, xs, ys, phys, step_k):
 
 
 @njit(cache=True)
-def _forward_wall_limit(k, x, y, c, s, vx, vy, layout, size_m, radius_m, thr_m, eps):
-    """Cap k for a forward segment: the centre stays in [r, L - r]^2 and every front sensor's wall
-    distance along its ray (linear in the step count) stays above thr_m. 0 if it already is not."""
+def _centre_limit(k, x, y, vx, vy, size_m, radius_m, eps):
+    """Cap k so that k forward moves of (vx, vy) keep the centre inside [r, L - r]^2 (none is blocked)."""
     if vx < 0.0:
         k = min(k, int((x - radius_m - eps) / -vx))
     elif vx > 0.0:
@@ -79,6 +78,13 @@ def _forward_wall_limit(k, x, y, c, s, vx, vy, layout, size_m, radius_m, thr_m, 
         k = min(k, int((y - radius_m - eps) / -vy))
     elif vy > 0.0:
         k = min(k, int((size_m - radius_m - y - eps) / vy))
+    return max(k, 0)
+
+
+@njit(cache=True)
+def _band_free_steps(k, x, y, c, s, vx, vy, layout, size_m, thr_m, eps):
+    """Largest j <= k such that at the first j forward steps from (x, y) every front sensor's wall
+    distance along its ray (linear in the step count) stays above thr_m; 0 if one is inside already."""
     for q in range(4):
         px = layout[q, 0]
         py = layout[q, 1]
@@ -102,43 +108,117 @@ def _forward_wall_limit(k, x, y, c, s, vx, vy, layout, size_m, radius_m, thr_m, 
 
 
 @njit(cache=True)
-def trivial_steps(i, st, cmd_i, fwd_i, turn_i, turn_cmd_i, pause_i, phase_i, tau, c, s, vx, vy, xs, ys,
-                  layout, size_m, radius_m, step_m, thr_m, clear_m, can_skip):
-    """How many steps from robot i's current step on are trivial for it, whatever the others do.
+def wall_reading_mm(layout, q, x, y, c, s, size_m, range_mm):
+    """Sensor q's noise-free reading counting walls only: the same arithmetic as `exact_reading_mm`
+    (equal to it whenever every other body is farther than this reading)."""
+    px = layout[q, 0]
+    py = layout[q, 1]
+    ox = x + px * c - py * s
+    oy = y + px * s + py * c
+    ux = c * layout[q, 2] - s * layout[q, 3]
+    uy = s * layout[q, 2] + c * layout[q, 3]
+    t = math.inf
+    if ux > 0.0:
+        t = min(t, (size_m - ox) / ux)
+    elif ux < 0.0:
+        t = min(t, -ox / ux)
+    if uy > 0.0:
+        t = min(t, (size_m - oy) / uy)
+    elif uy < 0.0:
+        t = min(t, -oy / uy)
+    return min(t * 1000.0, range_mm)
 
-    Trivial: PAUSE counting down with the wheels stopped; or RW with no observation tick, driving on
-    in an unchanged forward or spin segment, never blocked and unable to read < d. For a forward
-    segment the front sensors' wall distances shrink linearly (computed exactly, per sensor and
-    wall); other robots are bounded by the centre gap closing at most one step length per step for
-    each robot. thr_m = (d + noise bound) in m, clear_m = thr_m + front sensor offset. Scalars of
-    robot i are passed by value: array arguments cost reference counting on every call."""
-    if st == PAUSE:
-        return pause_i if cmd_i == STOP else 0
-    if st != RW or not can_skip or phase_i == 0:
+
+@njit(cache=True)
+def front_below_d_walls(layout, x, y, c, s, size_m, range_mm, noise_mm, step_k, d, band):
+    """`front_below_d` with walls only, for a robot whose neighbours are out of reach."""
+    for q in range(4):
+        e = wall_reading_mm(layout, q, x, y, c, s, size_m, range_mm)
+        if e - band >= d:
+            continue
+        if e + band < d:
+            return True
+        if noise_mm > 0.0:
+            if noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, q), range_mm) < d:
+                return True
+        elif e < d:
+            return True
+    return False
+
+
+@njit(cache=True)
+def rw_window(cmd_i, fwd_i, turn_i, turn_cmd_i, phase_i, tau):
+    """Steps a robot in RW can drive on in its unchanged forward (fwd_i > 0) or spin segment with no
+    observation tick, before sensing is considered; 0 if the next step changes something."""
+    if phase_i == 0:
         return 0
     k = tau - phase_i
-    moving = False
     if fwd_i > 0:
-        if cmd_i != FORWARD:
-            return 0
-        k = min(k, fwd_i)
-        moving = True
-    elif turn_i > 0:
-        if cmd_i != turn_cmd_i:
-            return 0
-        k = min(k, turn_i)
-    else:
+        return min(k, fwd_i) if cmd_i == FORWARD else 0
+    if turn_i > 0:
+        return min(k, turn_i) if cmd_i == turn_cmd_i else 0
+    return 0
+
+
+@njit(cache=True)
+def wall_trivial_steps(k, moving, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
+                       seg_x_i, seg_y_i, seg_th_i, seg_k_i, dtheta, noise_key_i, t_first, d_mm, noise_mm, band_mm,
+                       range_mm):
+    """How many of the next k steps of an RW segment (neighbours already out of reach) read no front
+    sensor below d. A forward segment's front wall distances shrink linearly and are skipped in closed
+    form while above the noise band; inside it (and for spins near a wall) each step's trigger is
+    evaluated exactly, walls only, with its counter-based noise: a few hashes instead of a step."""
+    eps = 1e-9
+    wall = min(min(x, y), min(size_m - x, size_m - y)) - eps
+    if wall >= clear_m + (step_m * k if moving else 0.0):
+        return k  # the centre stays farther than the front sensors' reach from every wall
+    m = 0
+    if moving:
+        while m < k:
+            xm = seg_x_i + (seg_k_i + m) * vx
+            ym = seg_y_i + (seg_k_i + m) * vy
+            j = _band_free_steps(k - m, xm, ym, c, s, vx, vy, layout, size_m, thr_m, eps)
+            if j > 0:
+                m += j
+                continue
+            if front_below_d_walls(layout, xm, ym, c, s, size_m, range_mm, noise_mm,
+                                   rng.step_key(noise_key_i, t_first + m), d_mm, band_mm):
+                return m
+            m += 1
+        return k
+    while m < k:
+        th = seg_th_i + (seg_k_i + m) * dtheta if cmd_i == LEFT else seg_th_i - (seg_k_i + m) * dtheta
+        if front_below_d_walls(layout, x, y, math.cos(th), math.sin(th), size_m, range_mm, noise_mm,
+                               rng.step_key(noise_key_i, t_first + m), d_mm, band_mm):
+            return m
+        m += 1
+    return k
+
+
+@njit(cache=True)
+def trivial_steps(i, st, cmd_i, fwd_i, turn_i, turn_cmd_i, pause_i, phase_i, tau, c, s, vx, vy, xs, ys,
+                  layout, size_m, radius_m, step_m, thr_m, clear_m, can_skip,
+                  seg_x_i, seg_y_i, seg_th_i, seg_k_i, dtheta, noise_key_i, t_first, d_mm, noise_mm, band_mm,
+                  range_mm):
+    """How many steps from robot i's current step t_first on are trivial for it, whatever the others do.
+
+    Trivial: PAUSE counting down with the wheels stopped; or RW with no observation tick, driving on
+    in an unchanged forward or spin segment, never blocked and not reading < d. Other robots are
+    bounded by the centre gap closing at most one step length per step for each robot, so inside the
+    window only walls can be read (`wall_trivial_steps`). thr_m = (d + noise bound) in m,
+    clear_m = thr_m + front sensor offset. Scalars of robot i are passed by value: array arguments
+    cost reference counting on every call."""
+    if st == PAUSE:
+        return pause_i if cmd_i == STOP else 0
+    if st != RW or not can_skip:
         return 0
+    k = rw_window(cmd_i, fwd_i, turn_i, turn_cmd_i, phase_i, tau)
+    moving = fwd_i > 0
     eps = 1e-9
     x = xs[i]
     y = ys[i]
-    wall = min(min(x, y), min(size_m - x, size_m - y)) - eps
     if moving:
-        # cheap bound first: the centre's wall clearance shrinks by at most one step length per step
-        if wall < clear_m or int((wall - clear_m) / step_m) + 1 < k:
-            k = _forward_wall_limit(k, x, y, c, s, vx, vy, layout, size_m, radius_m, thr_m, eps)
-    elif wall < clear_m:
-        return 0
+        k = _centre_limit(k, x, y, vx, vy, size_m, radius_m, eps)
     if k <= 0:
         return 0
     gap_m = clear_m + radius_m + eps
@@ -156,7 +236,9 @@ def trivial_steps(i, st, cmd_i, fwd_i, turn_i, turn_cmd_i, pause_i, phase_i, tau
         if gap < 0.0:
             return 0
         k = min(k, int(gap / closing) + 1)
-    return k
+    return wall_trivial_steps(k, moving, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
+                              seg_x_i, seg_y_i, seg_th_i, seg_k_i, dtheta, noise_key_i, t_first, d_mm, noise_mm,
+                              band_mm, range_mm)
 
 
 @njit(cache=True)
@@ -312,6 +394,22 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                     ca_run[i] = 0
                     synced[i] = t
                 active[i] = next_event[i] == t
+        # -- (1) radio events due at t enter the inboxes (at the run's end: those due before it)
+        while q_len > 0 and q_step[q_head] <= min(t, n_steps - 1):
+            j = q_recv[q_head]
+            inbox_white[j] += q_val[q_head]
+            inbox_n[j] += 1
+            ri[j, R_DELIVERED] += 1
+            if n_logged < msg_cap:
+                msg_log[n_logged, M_SEND_STEP] = q_send[q_head]
+                msg_log[n_logged, M_DELIVER_STEP] = q_step[q_head]
+                msg_log[n_logged, M_SENDER] = q_sender[q_head]
+                msg_log[n_logged, M_RECEIVER] = j
+                msg_log[n_logged, M_VALUE] = q_val[q_head]
+            n_logged += 1
+            q_head = (q_head + 1) % q_cap
+            q_len -= 1
+
         # -- series sample: the state at the start of step t (t == n_steps: the end of the run)
         if every > 0 and t == rec * every and rec < n_rec:
             for i in range(n):
@@ -337,22 +435,6 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                 any_active = any_active or active[i]
             if not any_active:
                 continue  # a sample-only stop
-
-        # -- (1) radio events due at t enter the inboxes
-        while q_len > 0 and q_step[q_head] <= t:
-            j = q_recv[q_head]
-            inbox_white[j] += q_val[q_head]
-            inbox_n[j] += 1
-            ri[j, R_DELIVERED] += 1
-            if n_logged < msg_cap:
-                msg_log[n_logged, M_SEND_STEP] = q_send[q_head]
-                msg_log[n_logged, M_DELIVER_STEP] = q_step[q_head]
-                msg_log[n_logged, M_SENDER] = q_sender[q_head]
-                msg_log[n_logged, M_RECEIVER] = j
-                msg_log[n_logged, M_VALUE] = q_val[q_head]
-            n_logged += 1
-            q_head = (q_head + 1) % q_cap
-            q_len -= 1
 
         # -- (2) one FSM transition per robot, on start-of-step poses
         for i in range(n):
@@ -540,7 +622,8 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                     next_event[i] = t + 1 + trivial_steps(
                         i, fsm[i], cmd[i], fwd[i], turn[i], turn_cmd[i], pause_ctr[i], phase[i], tau, cos_th[i],
                         sin_th[i], seg_dx[i], seg_dy[i], xs, ys, layout, size_m, radius_m, step_m, thr_m, clear_m,
-                        can_skip)
+                        can_skip, seg_x[i], seg_y[i], seg_th[i], seg_k[i], dtheta, noise_key[i], t + 1, d_mm,
+                        noise_mm, band_mm, range_mm)
         else:
             t += 1
 

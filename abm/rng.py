@@ -25,9 +25,27 @@ _M2 = np.uint64(0x94D049BB133111EB)
 _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
 _ONE = np.uint64(1)
 TWO_M53 = 2.0**-53
-# Box-Muller on 53-bit uniforms: u1 >= 2^-53 bounds |z| <= sqrt(-2 ln 2^-53).
+# Sensor noise is a standard normal truncated to |z| <= Z_MAX (the bound the kernels use to skip
+# sensing; the mass beyond it is ~1e-17). Z_MAX keeps the value of Box-Muller on 53-bit uniforms.
 Z_MAX = math.sqrt(-2.0 * math.log(TWO_M53)) + 1e-9
 _TWO_PI = 2.0 * math.pi
+
+
+def _ziggurat_tables(layers: int = 128, r: float = 3.442619855899, v: float = 9.91256303526217e-3):
+    """Marsaglia-Tsang ziggurat for the standard normal (Doornik's ZIGNOR layout): x[0] = v / f(r)
+    is the base strip, x[1] = r, x[layers] = 0; ratio[i] = x[i+1] / x[i]."""
+    x = np.zeros(layers + 1)
+    f = math.exp(-0.5 * r * r)
+    x[0] = v / f
+    x[1] = r
+    for i in range(2, layers):
+        x[i] = math.sqrt(-2.0 * math.log(v / x[i - 1] + f))
+        f = math.exp(-0.5 * x[i] * x[i])
+    return x, x[1:] / x[:-1], r
+
+
+ZIG_X, ZIG_RATIO, ZIG_R = _ziggurat_tables()
+_ZIG_MASK = np.uint64(len(ZIG_RATIO) - 1)
 
 
 @njit(uint64(uint64), cache=True)
@@ -62,8 +80,40 @@ def uniform01_open0(h):
 
 @njit(cache=True)
 def normal_from(h1, h2):
-    """Standard normal from two hashes (Box-Muller, cosine branch); |z| <= Z_MAX."""
+    """Standard normal from two hashes (Box-Muller, cosine branch); |z| <= Z_MAX. (Kept for other users;
+    sensor noise uses the ziggurat `normal_zig`.)"""
     return math.sqrt(-2.0 * math.log(uniform01_open0(h1))) * math.cos(_TWO_PI * uniform01(h2))
+
+
+@njit(cache=True)
+def normal_zig(base):
+    """Standard normal truncated to |z| <= Z_MAX, a pure function of the hash `base` (ziggurat, 128 layers).
+
+    Attempt a uses hash base (a = 0) or mix(base, 2a): its low 7 bits pick the layer, its top 53 bits
+    the uniform u in [-1, 1); 98.8 % of draws return u * x[layer] after one hash. The wedge and tail
+    tests draw from mix(base, 2a + 1)."""
+    a = 0
+    while True:
+        h = base if a == 0 else mix(base, uint64(2 * a))
+        u = 2.0 * uniform01(h) - 1.0
+        i = int(h & _ZIG_MASK)
+        if abs(u) < ZIG_RATIO[i]:
+            return u * ZIG_X[i]
+        hb = mix(base, uint64(2 * a + 1))
+        if i == 0:  # tail beyond r (Marsaglia's method), truncated at Z_MAX
+            x = math.log(uniform01_open0(hb)) / ZIG_R
+            y = math.log(uniform01_open0(mix(hb, _ONE)))
+            if -2.0 * y >= x * x:
+                z = ZIG_R - x
+                if z <= Z_MAX:
+                    return -z if u < 0.0 else z
+        else:  # wedge between layers i and i + 1
+            x = u * ZIG_X[i]
+            f0 = math.exp(-0.5 * (ZIG_X[i] * ZIG_X[i] - x * x))
+            f1 = math.exp(-0.5 * (ZIG_X[i + 1] * ZIG_X[i + 1] - x * x))
+            if f1 + uniform01(hb) * (f0 - f1) < 1.0:
+                return x
+        a += 1
 
 
 @njit(cache=True)
@@ -74,9 +124,8 @@ def step_key(noise_key, step):
 
 @njit(cache=True)
 def sensor_normal(step_k, sensor):
-    k = uint64(step_k)
-    j = uint64(sensor)
-    return normal_from(mix(k, j + j), mix(k, j + j + _ONE))
+    """Noise of one sensor at one (robot, step): ziggurat normal keyed by mix(step key, sensor)."""
+    return normal_zig(mix(uint64(step_k), uint64(sensor)))
 
 
 # ---------------------------------------------------------------- plain-Python reference
@@ -110,6 +159,32 @@ def py_normal_from(h1: int, h2: int) -> float:
     return math.sqrt(-2.0 * math.log(py_uniform01_open0(h1))) * math.cos(_TWO_PI * py_uniform01(h2))
 
 
+def py_normal_zig(base: int) -> float:
+    a = 0
+    mask = len(ZIG_RATIO) - 1
+    while True:
+        h = base if a == 0 else py_mix(base, 2 * a)
+        u = 2.0 * py_uniform01(h) - 1.0
+        i = h & mask
+        if abs(u) < float(ZIG_RATIO[i]):
+            return u * float(ZIG_X[i])
+        hb = py_mix(base, 2 * a + 1)
+        if i == 0:
+            x = math.log(py_uniform01_open0(hb)) / ZIG_R
+            y = math.log(py_uniform01_open0(py_mix(hb, 1)))
+            if -2.0 * y >= x * x:
+                z = ZIG_R - x
+                if z <= Z_MAX:
+                    return -z if u < 0.0 else z
+        else:
+            xi, xn = float(ZIG_X[i]), float(ZIG_X[i + 1])
+            x = u * xi
+            f0 = math.exp(-0.5 * (xi * xi - x * x))
+            f1 = math.exp(-0.5 * (xn * xn - x * x))
+            if f1 + py_uniform01(hb) * (f0 - f1) < 1.0:
+                return x
+        a += 1
+
+
 def py_sensor_normal(noise_key: int, step: int, sensor: int) -> float:
-    k = py_mix(noise_key, step)
-    return py_normal_from(py_mix(k, 2 * sensor), py_mix(k, 2 * sensor + 1))
+    return py_normal_zig(py_mix(py_mix(noise_key, step), sensor))

@@ -23,22 +23,43 @@ CASES = [
 COMPARED = [c for c in range(K.N_RI) if c != K.R_STEPPED]
 
 
-@pytest.mark.parametrize("name,ctrl,groups", CASES, ids=[c[0] for c in CASES])
-def test_event_mode_equals_stepped(name, ctrl, groups):
-    sc = Scenario.from_config(make_cfg(duration_s=900.0, **groups))
-    kw = dict(series_every_steps=250, msg_capacity=60_000)
-    a = simulate(sc, ctrl, list(range(6)), kernel="stepped", **kw)
-    b = simulate(sc, ctrl, list(range(6)), kernel="events", **kw)
+def _assert_same(a, b):
     np.testing.assert_array_equal(a.robot_int[..., COMPARED], b.robot_int[..., COMPARED])
     np.testing.assert_array_equal(a.robot_float, b.robot_float)
     np.testing.assert_array_equal(a.dec_step, b.dec_step)
+    np.testing.assert_array_equal(a.dec_val, b.dec_val)
+    np.testing.assert_array_equal(a.tiles_covered, b.tiles_covered)
     np.testing.assert_array_equal(a.series_pose, b.series_pose)
     np.testing.assert_array_equal(a.series_state, b.series_state)
+    np.testing.assert_array_equal(a.series_decision, b.series_decision)
     np.testing.assert_array_equal(a.series_belief, b.series_belief)
     np.testing.assert_array_equal(a.series_covered, b.series_covered)
-    np.testing.assert_array_equal(a.msg_log, b.msg_log)
+
+
+@pytest.mark.parametrize("name,ctrl,groups", CASES, ids=[c[0] for c in CASES])
+def test_event_mode_equals_stepped(name, ctrl, groups):
+    """Both event engines: the asynchronous one (per-robot clocks; used without a message log when the
+    radio has latency 1 and unlimited range) and the synchronous one (message logs, radio range)."""
+    sc = Scenario.from_config(make_cfg(duration_s=900.0, **groups))
+    seeds = list(range(6))
+    a = simulate(sc, ctrl, seeds, kernel="stepped", series_every_steps=250)
+    b = simulate(sc, ctrl, seeds, kernel="events", series_every_steps=250)
+    _assert_same(a, b)
     assert (a.robot_int[..., K.R_STEPPED] == sc.n_steps).all()
     assert (b.robot_int[..., K.R_STEPPED] <= sc.n_steps).all()
+    # without series samples (no barriers) the results are the same too
+    c = simulate(sc, ctrl, seeds, kernel="events")
+    np.testing.assert_array_equal(a.robot_int[..., COMPARED], c.robot_int[..., COMPARED])
+    np.testing.assert_array_equal(a.robot_float, c.robot_float)
+    np.testing.assert_array_equal(a.dec_step, c.dec_step)
+    # with a message log: the synchronous event engine, same messages in the same order
+    kw = dict(series_every_steps=250, msg_capacity=60_000)
+    a_log = simulate(sc, ctrl, seeds, kernel="stepped", **kw)
+    b_log = simulate(sc, ctrl, seeds, kernel="events", **kw)
+    _assert_same(a_log, b_log)
+    np.testing.assert_array_equal(a_log.msg_log, b_log.msg_log)
+    np.testing.assert_array_equal(a_log.msg_count, b_log.msg_count)
+    _assert_same(a, a_log)
 
 
 def test_event_mode_skips_steps():

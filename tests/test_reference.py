@@ -46,9 +46,15 @@ def test_kernel_matches_reference(name, ctrl, groups, seed):
             assert res.series_belief[0, k, i] == pytest.approx(p, abs=1e-10)
 
 
-def test_reference_decides_somewhere():
-    # guard against a vacuous equivalence: over the cases, robots do decide and sometimes flip
-    cfg = make_cfg(duration_s=STEPS * 0.008)
-    sc = Scenario.from_config(cfg)
-    ref = ReferenceRun(sc, EMPIRICAL, 0).run(STEPS)
-    assert sum(len(r.decisions) for r in ref.robots) >= 3
+def test_reference_cases_decide_and_flip():
+    # guard against a vacuous equivalence: over the cases above (the kernel equals the reference on
+    # each), robots do decide, more than once, and some decision flips
+    n_dec = 0
+    flips = 0
+    for _, ctrl, groups, seed in CASES:
+        sc = Scenario.from_config(make_cfg(duration_s=STEPS * 0.008, **groups))
+        res = simulate(sc, ctrl, [seed])
+        n_dec += int(res.n_decisions.sum())
+        flips += int((res.n_decisions - 1).clip(min=0).sum())
+    assert n_dec >= 8
+    assert flips >= 1

@@ -1,0 +1,567 @@
+"""The asynchronous event kernel: every robot keeps its own clock and runs ahead alone (issue 7).
+
+The time-stepped kernel (abm.kernel) advances all robots together, one 8 ms step at a time. Here
+each robot has a clock (the next step it will execute) and runs as far as it can on its own,
+skipping trivial stretches in closed form (`kernel.trivial_steps` logic: pauses, straight drives and
+spins that cannot read < d, with in-band noise checked per step on walls only). Robots interact
+through three channels, and each is made exact:
+
+- Sensing and contact. A robot executing step t needs the start-of-step pose at t of every robot
+  within its reach (front sensors in RW, the full 150 mm range in CA, contact when moving; nothing
+  in PAUSE/OBS/SEND/PULL/CHECK). A robot whose clock is past t has that pose in its history ring;
+  one at t has it as its current pose (and, if its index is lower, must move first: contact order);
+  one behind t may be anywhere within one step length per step of its current pose, and must be
+  provably out of reach, or the robot waits.
+- Messages (latency 1): a PULL at step t waits until every other robot has executed step t - 1,
+  so every message it may consume has been sent. Sends are kept per step and enter the inboxes
+  once every robot is past that step.
+- Series samples: every robot stops at the sample step; the sample is taken when all are there.
+
+The scheduler always resumes the robot with the lowest clock (lowest index on ties), which can
+always execute its next step, so the run makes progress. Results are bit-identical to the stepped
+kernel (tests/test_kernels.py); the time-stepped kernel remains the reference. Finite radio range,
+latencies other than 1 and message logs fall back to `kernel.simulate_run`'s synchronous event mode.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange, uint64
+
+from abm import rng
+from abm.betainc import betainc
+from abm.controller import (BACKWARD, FORWARD, LEFT, RIGHT, SIDE_BLACK, SIDE_NONE, SIDE_WHITE, STOP,
+                            ca_transition, credibility_side, front_below_d, front_clear)
+from abm.kernel import (CA, CF_ALPHA0, CF_BETA0, CF_D_MM, CF_P_C, CF_THETA, CHECK, CI_FEEDBACK, CI_H, CI_S,
+                        CI_TAU, D_DEC_CAP, D_LATENCY, D_MSG_CAP, D_N, D_PAUSE, D_READINGS, D_SERIES_EVERY, D_STEPS, D_TILES,
+                        D_TURN_MAX, F_ALPHA, F_BELIEF, F_BETA, F_THETA, F_X, F_Y, OBS, P_COMM_RANGE, P_DROP, P_DTHETA,
+                        P_FLIP, P_FRONT_OFF, P_NOISE_MM, P_RADIUS, P_RANGE_MM, P_SIZE, P_STEP, P_TILE, PAUSE,
+                        PULL, R_CA_LONGEST, R_CA_STEPS, R_CONSUMED, R_DELIVERED, R_DROPPED, R_FINAL, R_FIRST,
+                        R_FIRST_STEP, R_LAST_STEP, R_N_DEC, R_N_OBS, R_SENT, R_STEPPED, RW, SEND, _centre_limit,
+                        _read, rw_window, simulate_run, wall_trivial_steps)
+
+
+@njit(cache=True)
+def history_length(n):
+    """Steps of pose history kept per robot (a power of two): how far a robot may run ahead."""
+    return 4096 if n <= 64 else 1024
+
+
+@njit(cache=True)
+def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key, drop_p,
+                 inbox_white, inbox_n, ri):
+    """Sends of steps absorbed .. upto - 1 (complete: every robot is past them) enter every other
+    robot's inbox (latency 1: deliverable from the next step on), with their counter-based drops.
+    Returns the new `absorbed`."""
+    while absorbed < upto:
+        slot = absorbed & hmask
+        for e in range(b_cnt[slot]):
+            snd = b_sender[slot, e]
+            seq = b_seq[slot, e]
+            val = b_val[slot, e]
+            for k in range(n):
+                if k == snd:
+                    continue
+                if drop_p > 0.0 and rng.uniform01(rng.mix(rng.mix(drop_key[snd], uint64(seq)), uint64(k))) < drop_p:
+                    ri[snd, R_DROPPED] += 1
+                    continue
+                inbox_white[k] += val
+                inbox_n[k] += 1
+                if absorbed + 1 <= n_steps - 1:
+                    ri[k, R_DELIVERED] += 1
+        b_cnt[slot] = 0
+        absorbed += 1
+    return absorbed
+
+
+@njit(cache=True)
+def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correct,
+                       out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
+                       ser_cov, ser_read, msg_log, msg_count):
+    """One run (radio latency 1, unlimited range, no message log); same outputs as `kernel.simulate_run`."""
+    n = dims[D_N]
+    n_tiles = dims[D_TILES]
+    n_steps = dims[D_STEPS]
+    turn_max = dims[D_TURN_MAX]
+    pause_steps = dims[D_PAUSE]
+    every = dims[D_SERIES_EVERY]
+    dec_cap = dims[D_DEC_CAP]
+    record_readings = dims[D_READINGS] != 0
+    tau = ci[CI_TAU]
+    s_max = ci[CI_S]
+    h = ci[CI_H]
+    feedback = ci[CI_FEEDBACK] != 0
+    d_mm = cf[CF_D_MM]
+    p_c = cf[CF_P_C]
+    theta = cf[CF_THETA]
+    size_m = phys[P_SIZE]
+    radius_m = phys[P_RADIUS]
+    step_m = phys[P_STEP]
+    dtheta = phys[P_DTHETA]
+    tile_m = phys[P_TILE]
+    drop_p = phys[P_DROP]
+    flip_p = phys[P_FLIP]
+    noise_mm = phys[P_NOISE_MM]
+    range_mm = phys[P_RANGE_MM]
+    front_off = phys[P_FRONT_OFF]
+    lo = radius_m
+    hi = size_m - radius_m
+    band_mm = noise_mm * rng.Z_MAX + 1e-6
+    can_skip = range_mm - band_mm >= d_mm
+    clear_m = (d_mm + band_mm) / 1000.0 + front_off + 1e-9
+    clear_robot2 = (clear_m + radius_m) * (clear_m + radius_m)
+    min_d2 = 4.0 * radius_m * radius_m
+    thr_m = (d_mm + band_mm + 1e-6) / 1000.0
+    eps = 1e-9
+    # reach (centre to centre) beyond which another robot cannot change this robot's step
+    off_all = 0.0
+    for k in range(layout.shape[0]):
+        off_all = max(off_all, math.sqrt(layout[k, 0] * layout[k, 0] + layout[k, 1] * layout[k, 1]))
+    r_contact = 2.0 * radius_m + 2.0 * step_m + 1e-6
+    r_rw = max(clear_m + radius_m, r_contact) + 1e-6
+    r_ca = max(range_mm / 1000.0 + off_all + radius_m, r_contact) + 1e-6
+    gap_m = clear_m + radius_m + eps
+
+    xs = x0.copy()
+    ys = y0.copy()
+    ths = th0.copy()
+    cos_th = np.cos(th0)
+    sin_th = np.sin(th0)
+    for i in range(n):
+        cos_th[i] = math.cos(ths[i])
+        sin_th[i] = math.sin(ths[i])
+    phase = np.zeros(n, np.int64)
+    for i in range(n):
+        phase[i] = i % tau
+    cmd = np.zeros(n, np.int64)
+    seg_x = x0.copy()
+    seg_y = y0.copy()
+    seg_th = th0.copy()
+    seg_dx = np.zeros(n)
+    seg_dy = np.zeros(n)
+    seg_k = np.zeros(n, np.int64)
+    fsm = np.zeros(n, np.int64)
+    fwd = np.zeros(n, np.int64)
+    turn = np.zeros(n, np.int64)
+    turn_cmd = np.full(n, LEFT, np.int64)
+    pause_ctr = np.zeros(n, np.int64)
+    draws = np.zeros(n, np.int64)
+    alpha = np.full(n, cf[CF_ALPHA0])
+    beta = np.full(n, cf[CF_BETA0])
+    obs = np.zeros(n, np.int64)
+    obs_start = np.zeros(n, np.int64)
+    decision = np.full(n, -1, np.int64)
+    last_colour = np.zeros(n, np.int64)
+    inbox_white = np.zeros(n, np.int64)
+    inbox_n = np.zeros(n, np.int64)
+    ca_run = np.zeros(n, np.int64)
+    ri = np.zeros((n, out_ri.shape[1]), np.int64)
+    ri[:, R_FINAL] = -1
+    ri[:, R_FIRST] = -1
+    ri[:, R_FIRST_STEP] = -1
+    ri[:, R_LAST_STEP] = -1
+    readings = np.zeros(layout.shape[0])
+    side = np.full(n, SIDE_NONE, np.int64)
+    pulled_a = np.full(n, cf[CF_ALPHA0])
+    pulled_b = np.full(n, cf[CF_BETA0])
+    sampled = np.zeros(n_tiles * n_tiles, np.bool_)
+    covered = 0
+    noise_key = np.empty(n, np.uint64)
+    walk_key = np.empty(n, np.uint64)
+    drop_key = np.empty(n, np.uint64)
+    flip_key = np.empty(n, np.uint64)
+    for i in range(n):
+        noise_key[i] = rng.stream_key(run_key, rng.PURPOSE_NOISE, i)
+        walk_key[i] = rng.stream_key(run_key, rng.PURPOSE_WALK, i)
+        drop_key[i] = rng.stream_key(run_key, rng.PURPOSE_DROP, i)
+        flip_key[i] = rng.stream_key(run_key, rng.PURPOSE_COLOUR, i)
+
+    # clocks, pose history (start-of-step positions) and per-step send buckets
+    h_len = history_length(n)
+    hmask = h_len - 1
+    hx = np.empty((n, h_len))
+    hy = np.empty((n, h_len))
+    clock = np.zeros(n, np.int64)
+    b_cnt = np.zeros(h_len, np.int64)
+    b_sender = np.zeros((h_len, n), np.int64)
+    b_seq = np.zeros((h_len, n), np.int64)
+    b_val = np.zeros((h_len, n), np.int64)
+    absorbed = 0  # sends of steps < absorbed are in the inboxes
+    # neighbours of the executing robot: start-of-step poses (sensing) and contact poses
+    nbx = np.zeros(n)
+    nby = np.zeros(n)
+    ncx = np.zeros(n)
+    ncy = np.zeros(n)
+    rec = 0
+    n_rec = ser_pose.shape[0]
+
+    while True:
+        # -- the robot with the lowest clock (lowest index on ties) can always execute its next step
+        j = 0
+        for i in range(1, n):
+            if clock[i] < clock[j]:
+                j = i
+        c_min = clock[j]
+        # sends of steps every robot has passed enter the inboxes
+        if absorbed < c_min:
+            absorbed = absorb_sends(absorbed, c_min, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key,
+                                    drop_p, inbox_white, inbox_n, ri)
+        if every > 0 and rec < n_rec and c_min == rec * every:
+            for i in range(n):  # every robot waits at the sample step: all clocks are c_min
+                ser_pose[rec, i, 0] = xs[i]
+                ser_pose[rec, i, 1] = ys[i]
+                ser_pose[rec, i, 2] = ths[i]
+                ser_belief[rec, i] = betainc(pulled_a[i], pulled_b[i], theta)
+                ser_state[rec, i] = fsm[i]
+                ser_dec[rec, i] = decision[i]
+                if record_readings:
+                    c = math.cos(ths[i])
+                    s = math.sin(ths[i])
+                    sk = rng.step_key(noise_key[i], c_min)
+                    for k in range(layout.shape[0]):
+                        ser_read[rec, i, k] = _read(layout, k, i, xs[i], ys[i], c, s, xs, ys, phys, sk)
+            ser_cov[rec] = covered
+            rec += 1
+        if c_min >= n_steps:
+            break
+        others_min = n_steps
+        for i in range(n):
+            if i != j and clock[i] < others_min:
+                others_min = clock[i]
+        limit = min(n_steps, c_min + h_len - 1)  # history and send buckets stay valid
+        if every > 0 and rec < n_rec:
+            limit = min(limit, rec * every)
+
+        # -- run robot j until it must wait for another
+        first = True
+        while True:
+            t = clock[j]
+            if t >= limit:
+                break
+            st = fsm[j]
+            # trivial stretches in closed form
+            k = 0
+            if st == PAUSE and cmd[j] == STOP:
+                k = pause_ctr[j]
+            elif st == RW and can_skip:
+                k = rw_window(cmd[j], fwd[j], turn[j], turn_cmd[j], phase[j], tau)
+                moving = fwd[j] > 0
+                if moving:
+                    k = _centre_limit(k, xs[j], ys[j], seg_dx[j], seg_dy[j], size_m, radius_m, eps)
+                k = min(k, limit - t)
+                if k > 0:
+                    closing = 2.0 * step_m if moving else step_m
+                    for i in range(n):
+                        if i == j:
+                            continue
+                        ct = clock[i]
+                        if ct > t:
+                            px = hx[i, t & hmask]
+                            py = hy[i, t & hmask]
+                            lag_m = 0.0
+                        else:
+                            px = xs[i]
+                            py = ys[i]
+                            lag_m = step_m * (t - ct)
+                        dx = xs[j] - px
+                        dy = ys[j] - py
+                        reach = gap_m + lag_m + closing * k
+                        d2 = dx * dx + dy * dy
+                        if d2 > reach * reach:
+                            continue
+                        gap = math.sqrt(d2) - gap_m - lag_m
+                        if gap < 0.0:
+                            k = 0
+                            break
+                        k = min(k, int(gap / closing) + 1)
+                    if k > 0:
+                        k = wall_trivial_steps(k, moving, xs[j], ys[j], cos_th[j], sin_th[j], seg_dx[j], seg_dy[j],
+                                               cmd[j], layout, size_m, step_m, thr_m, clear_m, seg_x[j], seg_y[j],
+                                               seg_th[j], seg_k[j], dtheta, noise_key[j], t, d_mm, noise_mm,
+                                               band_mm, range_mm)
+            k = min(k, limit - t)
+            if k > 0:
+                if st == RW and cmd[j] == FORWARD:
+                    for m in range(k):
+                        hx[j, (t + m) & hmask] = seg_x[j] + (seg_k[j] + m) * seg_dx[j]
+                        hy[j, (t + m) & hmask] = seg_y[j] + (seg_k[j] + m) * seg_dy[j]
+                    seg_k[j] += k
+                    fwd[j] -= k
+                    xs[j] = seg_x[j] + seg_k[j] * seg_dx[j]
+                    ys[j] = seg_y[j] + seg_k[j] * seg_dy[j]
+                else:
+                    for m in range(k):
+                        hx[j, (t + m) & hmask] = xs[j]
+                        hy[j, (t + m) & hmask] = ys[j]
+                    if st == RW:
+                        seg_k[j] += k
+                        turn[j] -= k
+                        if cmd[j] == LEFT:
+                            ths[j] = seg_th[j] + seg_k[j] * dtheta
+                        else:
+                            ths[j] = seg_th[j] - seg_k[j] * dtheta
+                        cos_th[j] = math.cos(ths[j])
+                        sin_th[j] = math.sin(ths[j])
+                    else:
+                        pause_ctr[j] -= k
+                ca_run[j] = 0
+                phase[j] = (phase[j] + k) % tau
+                clock[j] = t + k
+                first = False
+                continue
+
+            # one step t of robot j: may it go, and which robots can it sense or touch?
+            if st == PULL and others_min < t:
+                break  # a robot has not sent all it may send before t
+            if st == RW:
+                reach = r_rw
+            elif st == CA:
+                reach = r_ca
+            else:
+                reach = 0.0
+            m_nb = 0
+            blocked = False
+            if reach > 0.0:
+                r2 = reach * reach
+                for i in range(n):
+                    if i == j:
+                        continue
+                    ct = clock[i]
+                    if ct > t:
+                        px = hx[i, t & hmask]
+                        py = hy[i, t & hmask]
+                    else:
+                        px = xs[i]
+                        py = ys[i]
+                    dx = xs[j] - px
+                    dy = ys[j] - py
+                    d2 = dx * dx + dy * dy
+                    if ct < t:
+                        lag_m = step_m * (t - ct)
+                        if d2 <= (reach + lag_m) * (reach + lag_m):
+                            blocked = True
+                            break
+                        continue
+                    if d2 >= r2:
+                        continue
+                    if ct == t and i < j and d2 < r_contact * r_contact:
+                        blocked = True  # i moves first in step t and could block robot j
+                        break
+                    nbx[m_nb] = px
+                    nby[m_nb] = py
+                    if i < j and ct > t:
+                        if ct == t + 1:
+                            ncx[m_nb] = xs[i]
+                            ncy[m_nb] = ys[i]
+                        else:
+                            ncx[m_nb] = hx[i, (t + 1) & hmask]
+                            ncy[m_nb] = hy[i, (t + 1) & hmask]
+                    else:
+                        ncx[m_nb] = px
+                        ncy[m_nb] = py
+                    m_nb += 1
+            if blocked:
+                if first:
+                    raise RuntimeError("the lowest-clock robot could not step (scheduler invariant)")
+                break
+            first = False
+            nx_ = nbx[:m_nb]
+            ny_ = nby[:m_nb]
+            hx[j, t & hmask] = xs[j]
+            hy[j, t & hmask] = ys[j]
+
+            ri[j, R_STEPPED] += 1
+            if st == CA:
+                ca_run[j] += 1
+                ri[j, R_CA_STEPS] += 1
+                if ca_run[j] > ri[j, R_CA_LONGEST]:
+                    ri[j, R_CA_LONGEST] = ca_run[j]
+            else:
+                ca_run[j] = 0
+            new_cmd = cmd[j]
+            if st == RW:
+                near = False
+                if not (can_skip and front_clear(-1, xs[j], ys[j], nx_, ny_, size_m, clear_m, clear_robot2)):
+                    near = front_below_d(layout, -1, xs[j], ys[j], cos_th[j], sin_th[j], nx_, ny_, size_m, radius_m,
+                                         range_mm, noise_mm, rng.step_key(noise_key[j], t), d_mm, band_mm)
+                if near:
+                    fsm[j] = CA
+                else:
+                    if phase[j] == 0:
+                        fsm[j] = PAUSE
+                        pause_ctr[j] = pause_steps
+                    if fwd[j] > 0:
+                        new_cmd = FORWARD
+                        fwd[j] -= 1
+                    elif turn[j] > 0:
+                        new_cmd = turn_cmd[j]
+                        turn[j] -= 1
+                    else:
+                        c3 = uint64(3 * draws[j])
+                        fwd[j] = int(rng.uniform01(rng.mix(walk_key[j], c3)) * s_max)
+                        turn[j] = int(rng.uniform01(rng.mix(walk_key[j], c3 + uint64(1))) * turn_max)
+                        if rng.uniform01(rng.mix(walk_key[j], c3 + uint64(2))) < 0.5:
+                            turn_cmd[j] = LEFT
+                        else:
+                            turn_cmd[j] = RIGHT
+                        draws[j] += 1
+            elif st == CA:
+                act = ca_transition(layout, -1, xs[j], ys[j], cos_th[j], sin_th[j], nx_, ny_, size_m, radius_m,
+                                    range_mm, noise_mm, rng.step_key(noise_key[j], t), d_mm, readings)
+                if act < 0:
+                    fsm[j] = RW
+                else:
+                    new_cmd = act
+            elif st == PAUSE:
+                new_cmd = STOP
+                if pause_ctr[j] == 0:
+                    fsm[j] = OBS
+                else:
+                    pause_ctr[j] -= 1
+            elif st == OBS:
+                ix = min(max(int(xs[j] / tile_m), 0), n_tiles - 1)
+                iy = min(max(int(ys[j] / tile_m), 0), n_tiles - 1)
+                tile = iy * n_tiles + ix
+                colour = np.int64(white[tile])
+                if flip_p > 0.0 and rng.uniform01(rng.mix(flip_key[j], uint64(ri[j, R_N_OBS]))) < flip_p:
+                    colour = 1 - colour
+                alpha[j] += colour
+                beta[j] += 1 - colour
+                obs[j] += 1
+                ri[j, R_N_OBS] += 1
+                last_colour[j] = colour
+                if not sampled[tile]:
+                    sampled[tile] = True
+                    covered += 1
+                fsm[j] = SEND
+            elif st == SEND:
+                value = decision[j] if (feedback and decision[j] != -1) else last_colour[j]
+                slot = t & hmask
+                e = b_cnt[slot]
+                b_sender[slot, e] = j
+                b_seq[slot, e] = ri[j, R_SENT]
+                b_val[slot, e] = value
+                b_cnt[slot] = e + 1
+                ri[j, R_SENT] += 1
+                fsm[j] = PULL
+            elif st == PULL:
+                # every other robot has executed step t - 1: all sends of steps < t are complete
+                absorbed = absorb_sends(absorbed, t, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key,
+                                        drop_p, inbox_white, inbox_n, ri)
+                alpha[j] += inbox_white[j]
+                beta[j] += inbox_n[j] - inbox_white[j]
+                ri[j, R_CONSUMED] += inbox_n[j]
+                inbox_white[j] = 0
+                inbox_n[j] = 0
+                pulled_a[j] = alpha[j]
+                pulled_b[j] = beta[j]
+                side[j] = credibility_side(alpha[j], beta[j], theta, p_c)
+                dcur = decision[j]
+                if (dcur == -1 and side[j] != SIDE_NONE) or (dcur == 1 and side[j] == SIDE_BLACK) or (
+                        dcur == 0 and side[j] == SIDE_WHITE):
+                    fsm[j] = CHECK
+                else:
+                    obs_start[j] = 0
+                    fsm[j] = RW
+            else:  # CHECK
+                decide = False
+                if h == 0:
+                    decide = True
+                else:
+                    if obs_start[j] == 0:
+                        obs_start[j] = obs[j]
+                    if obs[j] - obs_start[j] >= h:
+                        decide = True
+                        obs_start[j] = 0
+                if decide:
+                    new_d = 0 if side[j] == SIDE_BLACK else 1
+                    decision[j] = new_d
+                    kd = ri[j, R_N_DEC]
+                    if kd < dec_cap:
+                        dec_step[j, kd] = t + 1
+                        dec_val[j, kd] = new_d
+                    ri[j, R_N_DEC] += 1
+                    if kd == 0:
+                        ri[j, R_FIRST] = new_d
+                        ri[j, R_FIRST_STEP] = t + 1
+                    ri[j, R_LAST_STEP] = t + 1
+                fsm[j] = RW
+            if new_cmd != cmd[j]:
+                cmd[j] = new_cmd
+                seg_x[j] = xs[j]
+                seg_y[j] = ys[j]
+                seg_th[j] = ths[j]
+                seg_dx[j] = step_m * cos_th[j]
+                seg_dy[j] = step_m * sin_th[j]
+                seg_k[j] = 0
+            phase[j] += 1
+            if phase[j] == tau:
+                phase[j] = 0
+            # move (contact against the neighbours' poses at this point of step t)
+            c = cmd[j]
+            if c == FORWARD or c == BACKWARD:
+                kk = seg_k[j] + 1
+                if c == FORWARD:
+                    nx = seg_x[j] + kk * seg_dx[j]
+                    ny = seg_y[j] + kk * seg_dy[j]
+                else:
+                    nx = seg_x[j] - kk * seg_dx[j]
+                    ny = seg_y[j] - kk * seg_dy[j]
+                free = lo <= nx <= hi and lo <= ny <= hi
+                if free:
+                    for q in range(m_nb):
+                        dx = nx - ncx[q]
+                        dy = ny - ncy[q]
+                        if dx * dx + dy * dy < min_d2:
+                            free = False
+                            break
+                if free:
+                    seg_k[j] = kk
+                    xs[j] = nx
+                    ys[j] = ny
+            elif c == LEFT or c == RIGHT:
+                seg_k[j] += 1
+                if c == LEFT:
+                    ths[j] = seg_th[j] + seg_k[j] * dtheta
+                else:
+                    ths[j] = seg_th[j] - seg_k[j] * dtheta
+                cos_th[j] = math.cos(ths[j])
+                sin_th[j] = math.sin(ths[j])
+            clock[j] = t + 1
+
+    for i in range(n):
+        ri[i, R_FINAL] = decision[i]
+        for col in range(out_ri.shape[1]):
+            out_ri[i, col] = ri[i, col]
+        out_rf[i, F_X] = xs[i]
+        out_rf[i, F_Y] = ys[i]
+        out_rf[i, F_THETA] = ths[i]
+        out_rf[i, F_BELIEF] = betainc(pulled_a[i], pulled_b[i], theta)
+        out_rf[i, F_ALPHA] = alpha[i]
+        out_rf[i, F_BETA] = beta[i]
+    msg_count[0] = 0
+    return covered
+
+
+@njit(parallel=True, cache=True)
+def simulate_batch(white, x0, y0, th0, run_keys, ci, cf, phys, dims, layout, correct,
+                   out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
+                   ser_cov, ser_read, msg_log, msg_count, out_covered):
+    """prange over runs: the asynchronous kernel where it applies (radio latency 1, unlimited range,
+    no message log), else `kernel.simulate_run` in its synchronous event mode (dims[D_EVENTS] = 1)."""
+    use_async = dims[D_LATENCY] == 1 and phys[P_COMM_RANGE] == math.inf and dims[D_MSG_CAP] == 0
+    for b in prange(white.shape[0]):
+        if use_async:
+            out_covered[b] = simulate_run_async(
+                white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims, layout, correct[b],
+                out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
+                ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1],
+            )
+        else:
+            out_covered[b] = simulate_run(
+                white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims, layout, correct[b],
+                out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
+                ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1],
+            )
