@@ -161,36 +161,134 @@ def rw_window(cmd_i, fwd_i, turn_i, turn_cmd_i, phase_i, tau):
 
 
 @njit(cache=True)
+def _front_in_band(layout, x, y, c, s, size_m, thr_m):
+    """Bit mask of the front sensors whose wall distance along the ray is below thr_m at pose (x, y, c, s)."""
+    need = 0
+    for q in range(4):
+        px = layout[q, 0]
+        py = layout[q, 1]
+        ox = x + px * c - py * s
+        oy = y + px * s + py * c
+        ux = c * layout[q, 2] - s * layout[q, 3]
+        uy = s * layout[q, 2] + c * layout[q, 3]
+        if (ux > 0.0 and (size_m - ox) < thr_m * ux) or (ux < 0.0 and ox < -thr_m * ux) or (
+                uy > 0.0 and (size_m - oy) < thr_m * uy) or (uy < 0.0 and oy < -thr_m * uy):
+            need |= 1 << q
+    return need
+
+
+@njit(cache=True)
+def _triggers(layout, need, x, y, c, s, size_m, range_mm, noise_mm, step_k, d, band):
+    """`front_below_d_walls` restricted to the sensors in bit mask `need` (the others read >= d + band)."""
+    for q in range(4):
+        if need & (1 << q) == 0:
+            continue
+        e = wall_reading_mm(layout, q, x, y, c, s, size_m, range_mm)
+        if e - band >= d:
+            continue
+        if e + band < d:
+            return True
+        if noise_mm > 0.0:
+            if noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, q), range_mm) < d:
+                return True
+        elif e < d:
+            return True
+    return False
+
+
+@njit(cache=True)
 def wall_trivial_steps(k, moving, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
                        seg_x_i, seg_y_i, seg_th_i, seg_k_i, dtheta, noise_key_i, t_first, d_mm, noise_mm, band_mm,
                        range_mm):
     """How many of the next k steps of an RW segment (neighbours already out of reach) read no front
-    sensor below d. A forward segment's front wall distances shrink linearly and are skipped in closed
-    form while above the noise band; inside it (and for spins near a wall) each step's trigger is
-    evaluated exactly, walls only, with its counter-based noise: a few hashes instead of a step."""
+    sensor below d.
+
+    Forward: each front sensor's wall distance along its ray shrinks linearly with the step count, so
+    steps where all are above the noise band (d + bound) are skipped in closed form; at a step inside
+    the band only the sensors in it are read, exactly (walls only, the same arithmetic as the stepped
+    kernel) with their counter-based noise. Spins near a wall: a cheap rotation recurrence filters the
+    steps, and only those whose sensors may be inside the band are read exactly. The linear and
+    recurrence values only select what to read, with a margin far above their rounding error."""
     eps = 1e-9
     wall = min(min(x, y), min(size_m - x, size_m - y)) - eps
     if wall >= clear_m + (step_m * k if moving else 0.0):
         return k  # the centre stays farther than the front sensors' reach from every wall
+    thr_f = thr_m + 1e-9
     m = 0
     if moving:
+        # per sensor and axis: wall distance along the ray at the first step, and its loss per step
+        d00 = d01 = d10 = d11 = d20 = d21 = d30 = d31 = math.inf
+        r00 = r01 = r10 = r11 = r20 = r21 = r30 = r31 = 0.0
+        for q in range(4):
+            px = layout[q, 0]
+            py = layout[q, 1]
+            ox = x + px * c - py * s
+            oy = y + px * s + py * c
+            ux = c * layout[q, 2] - s * layout[q, 3]
+            uy = s * layout[q, 2] + c * layout[q, 3]
+            dx_ = math.inf
+            rx_ = 0.0
+            dy_ = math.inf
+            ry_ = 0.0
+            if ux != 0.0:
+                dx_ = (size_m - ox) / ux if ux > 0.0 else -ox / ux
+                rx_ = vx / ux
+            if uy != 0.0:
+                dy_ = (size_m - oy) / uy if uy > 0.0 else -oy / uy
+                ry_ = vy / uy
+            if q == 0:
+                d00, r00, d01, r01 = dx_, rx_, dy_, ry_
+            elif q == 1:
+                d10, r10, d11, r11 = dx_, rx_, dy_, ry_
+            elif q == 2:
+                d20, r20, d21, r21 = dx_, rx_, dy_, ry_
+            else:
+                d30, r30, d31, r31 = dx_, rx_, dy_, ry_
         while m < k:
+            jump = k - m
+            need = 0
+            for q in range(4):
+                if q == 0:
+                    da, ra, db, rb = d00, r00, d01, r01
+                elif q == 1:
+                    da, ra, db, rb = d10, r10, d11, r11
+                elif q == 2:
+                    da, ra, db, rb = d20, r20, d21, r21
+                else:
+                    da, ra, db, rb = d30, r30, d31, r31
+                va = da - m * ra
+                vb = db - m * rb
+                if va < thr_f or vb < thr_f:
+                    need |= 1 << q
+                    continue
+                if ra > 0.0:
+                    jump = min(jump, int((va - thr_f) / ra) + 1)
+                if rb > 0.0:
+                    jump = min(jump, int((vb - thr_f) / rb) + 1)
+            if need == 0:
+                m += jump
+                continue
             xm = seg_x_i + (seg_k_i + m) * vx
             ym = seg_y_i + (seg_k_i + m) * vy
-            j = _band_free_steps(k - m, xm, ym, c, s, vx, vy, layout, size_m, thr_m, eps)
-            if j > 0:
-                m += j
-                continue
-            if front_below_d_walls(layout, xm, ym, c, s, size_m, range_mm, noise_mm,
-                                   rng.step_key(noise_key_i, t_first + m), d_mm, band_mm):
+            if _triggers(layout, need, xm, ym, c, s, size_m, range_mm, noise_mm,
+                         rng.step_key(noise_key_i, t_first + m), d_mm, band_mm):
                 return m
             m += 1
         return k
+    sign = 1.0 if cmd_i == LEFT else -1.0
+    cd = math.cos(dtheta)
+    sd = sign * math.sin(dtheta)
+    ca = c
+    sa = s
+    thr_s = thr_m + 1e-7
     while m < k:
-        th = seg_th_i + (seg_k_i + m) * dtheta if cmd_i == LEFT else seg_th_i - (seg_k_i + m) * dtheta
-        if front_below_d_walls(layout, x, y, math.cos(th), math.sin(th), size_m, range_mm, noise_mm,
-                               rng.step_key(noise_key_i, t_first + m), d_mm, band_mm):
-            return m
+        need = _front_in_band(layout, x, y, ca, sa, size_m, thr_s)
+        if need != 0:
+            th = seg_th_i + (seg_k_i + m) * dtheta if cmd_i == LEFT else seg_th_i - (seg_k_i + m) * dtheta
+            if _triggers(layout, need, x, y, math.cos(th), math.sin(th), size_m, range_mm, noise_mm,
+                         rng.step_key(noise_key_i, t_first + m), d_mm, band_mm):
+                return m
+        ca, sa = ca * cd - sa * sd, sa * cd + ca * sd
         m += 1
     return k
 
