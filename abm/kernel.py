@@ -197,6 +197,24 @@ def _triggers(layout, need, x, y, c, s, size_m, range_mm, noise_mm, step_k, d, b
 
 
 @njit(cache=True)
+def front_body_gap_m(lx, ly, layout, thr_m):
+    """Distance from a point (robot frame: x forward, y left) to the nearest of the four front sensor
+    rays cut at thr_m: a body of radius r centred farther than r + this cannot make a front sensor
+    read below thr_m (nor hold its origin)."""
+    g = math.inf
+    for q in range(4):
+        wx = lx - layout[q, 0]
+        wy = ly - layout[q, 1]
+        ux = layout[q, 2]
+        uy = layout[q, 3]
+        t = min(max(wx * ux + wy * uy, 0.0), thr_m)
+        ex = wx - t * ux
+        ey = wy - t * uy
+        g = min(g, math.sqrt(ex * ex + ey * ey))
+    return g
+
+
+@njit(cache=True)
 def wall_trivial_steps(k, moving, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
                        seg_x_i, seg_y_i, seg_th_i, seg_k_i, dtheta, noise_key_i, t_first, d_mm, noise_mm, band_mm,
                        range_mm):

@@ -40,7 +40,7 @@ from abm.kernel import (CA, CF_ALPHA0, CF_BETA0, CF_D_MM, CF_P_C, CF_THETA, CHEC
                         P_FLIP, P_FRONT_OFF, P_NOISE_MM, P_RADIUS, P_RANGE_MM, P_SIZE, P_STEP, P_TILE, PAUSE,
                         PULL, R_CA_LONGEST, R_CA_STEPS, R_CONSUMED, R_DELIVERED, R_DROPPED, R_FINAL, R_FIRST,
                         R_FIRST_STEP, R_LAST_STEP, R_N_DEC, R_N_OBS, R_SENT, R_STEPPED, RW, SEND, _centre_limit,
-                        _read, rw_window, simulate_run, wall_trivial_steps)
+                        _read, front_body_gap_m, rw_window, simulate_run, wall_trivial_steps)
 
 
 @njit(cache=True)
@@ -252,7 +252,6 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     k = _centre_limit(k, xs[j], ys[j], seg_dx[j], seg_dy[j], size_m, radius_m, eps)
                 k = min(k, limit - t)
                 if k > 0:
-                    closing = 2.0 * step_m if moving else step_m
                     for i in range(n):
                         if i == j:
                             continue
@@ -265,13 +264,22 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                             px = xs[i]
                             py = ys[i]
                             lag_m = step_m * (t - ct)
-                        dx = xs[j] - px
-                        dy = ys[j] - py
-                        reach = gap_m + lag_m + closing * k
+                        dx = px - xs[j]
+                        dy = py - ys[j]
                         d2 = dx * dx + dy * dy
+                        closing = 2.0 * step_m if moving else step_m
+                        reach = gap_m + lag_m + closing * k
                         if d2 > reach * reach:
                             continue
-                        gap = math.sqrt(d2) - gap_m - lag_m
+                        # where the neighbour is matters: only the four front rays (cut at d + band) can see it
+                        dist = math.sqrt(d2)
+                        if not moving:  # the robot frame turns: a point at distance dist moves dist * dtheta
+                            closing = step_m + (dist + step_m * k) * dtheta
+                        lx = dx * cos_th[j] + dy * sin_th[j]
+                        ly = dy * cos_th[j] - dx * sin_th[j]
+                        gap = front_body_gap_m(lx, ly, layout, thr_m) - radius_m - eps - lag_m
+                        if moving:  # and never blocked by it
+                            gap = min(gap, dist - 2.0 * radius_m - step_m - eps - lag_m)
                         if gap < 0.0:
                             k = 0
                             break
