@@ -97,25 +97,40 @@ def swarm_scenario(cfg: RunConfig, n: int, duration_s: float) -> Scenario:
 
 
 def bench_swarm_sizes(cfg: RunConfig, sizes, duration_s: float, ctrl: ControllerConfig) -> list[dict]:
-    """Single-threaded cost per robot-step of the stepped kernel as the swarm grows at constant density."""
+    """Single-threaded cost per robot-step as the swarm grows at constant density: the stepped kernel
+    with its cell list (from K.CELL_MIN_ROBOTS robots on), without it (all-pairs loops), and
+    sim.kernel=events (per-robot clocks below the cell-list threshold, the stepped cell-list kernel above)."""
     rows = []
+    variants = (("stepped", None), ("stepped", 10**9), ("events", None))
     for n in sizes:
         sc = swarm_scenario(cfg, int(n), duration_s)
-        simulate(sc, ctrl, [0], threads=1, kernel="stepped")
-        t = _time(lambda: simulate(sc, ctrl, [1], threads=1, kernel="stepped"))
-        rows.append({"robots": int(n), "arena_m": sc.arena.size_m, "steps": sc.n_steps,
-                     "ns_per_robot_step": t / (n * sc.n_steps) * 1e9})
-    base = rows[0]["ns_per_robot_step"] if rows else float("nan")
+        row = {"robots": int(n), "arena_m": sc.arena.size_m, "steps": sc.n_steps}
+        for (kernel, cells), key in zip(variants, ("stepped", "stepped_no_cells", "events")):
+            simulate(sc, ctrl, [0], threads=1, kernel=kernel, cell_min_robots=cells)
+            t = _time(lambda: simulate(sc, ctrl, [1], threads=1, kernel=kernel, cell_min_robots=cells))
+            row[f"{key}_ns_per_robot_step"] = t / (n * sc.n_steps) * 1e9
+        row["ns_per_robot_step"] = row["stepped_ns_per_robot_step"]
+        rows.append(row)
+    for key in ("stepped", "stepped_no_cells", "events"):
+        base = rows[0][f"{key}_ns_per_robot_step"] if rows else float("nan")
+        for r in rows:
+            r[f"{key}_vs_first"] = r[f"{key}_ns_per_robot_step"] / base
     for r in rows:
-        r["vs_first"] = r["ns_per_robot_step"] / base
+        r["vs_first"] = r["stepped_vs_first"]
     return rows
 
 
 def format_swarm_table(rows: list[dict]) -> str:
-    lines = [f"{'robots':>7} {'arena (m)':>10} {'ns/robot-step':>14} {'vs first':>9}", "-" * 43]
+    head = (f"{'robots':>7} {'arena (m)':>10} {'stepped ns/rs':>14} {'vs first':>9} {'no cells ns/rs':>15} "
+            f"{'vs first':>9} {'events ns/rs':>13} {'vs first':>9}")
+    lines = [head, "-" * len(head)]
     for r in rows:
-        lines.append(f"{r['robots']:>7} {r['arena_m']:>10.3f} {r['ns_per_robot_step']:>14.1f} {r['vs_first']:>8.2f}x")
-    lines.append("(stepped kernel, 1 thread, constant density; neighbour loops are O(n): no cell list yet)")
+        lines.append(
+            f"{r['robots']:>7} {r['arena_m']:>10.3f} {r['stepped_ns_per_robot_step']:>14.1f} "
+            f"{r['stepped_vs_first']:>8.2f}x {r['stepped_no_cells_ns_per_robot_step']:>15.1f} "
+            f"{r['stepped_no_cells_vs_first']:>8.2f}x {r['events_ns_per_robot_step']:>13.1f} {r['events_vs_first']:>8.2f}x")
+    lines.append(f"(1 thread, constant density; ns/rs = nanoseconds per robot-step; cell list from "
+                 f"{K.CELL_MIN_ROBOTS} robots on; radio broadcast stays O(n) per message)")
     return "\n".join(lines)
 
 

@@ -98,10 +98,13 @@ def front_below_d(L, i, x, y, c, s, xs, ys, size_m, radius_m, range_mm, noise_mm
 @njit(cache=True)
 def ca_transition(L, i, x, y, c, s, xs, ys, size_m, radius_m, range_mm, noise_mm, step_k, d, readings):
     """CA's step: -1 to go back to RW (all of sensors 0..3 read > d), else `ca_command` on the ten
-    noisy readings (written into `readings`)."""
-    for k in range(L.shape[0]):
+    noisy readings (written into `readings`). Sensors 4..9 are read only when the robot stays in CA."""
+    for k in range(4):
         e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, i, radius_m, range_mm)
         readings[k] = e if noise_mm == 0.0 else noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, k), range_mm)
     if readings[0] > d and readings[1] > d and readings[2] > d and readings[3] > d:
         return -1
+    for k in range(4, L.shape[0]):
+        e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, i, radius_m, range_mm)
+        readings[k] = e if noise_mm == 0.0 else noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, k), range_mm)
     return ca_command(readings, d)

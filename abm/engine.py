@@ -61,7 +61,8 @@ class BatchResult:
 KERNELS = ("events", "stepped")
 
 
-def _dims(sc: Scenario, controllers, series_every: int, dec_cap: int, msg_cap: int, readings: bool, kernel: str):
+def _dims(sc: Scenario, controllers, series_every: int, dec_cap: int, msg_cap: int, readings: bool, kernel: str,
+          cell_min_robots: int | None = None):
     turn = {int(c.turn_steps_max) for c in controllers}
     pause = {int(c.pause_steps) for c in controllers}
     if len(turn) != 1 or len(pause) != 1:
@@ -78,16 +79,18 @@ def _dims(sc: Scenario, controllers, series_every: int, dec_cap: int, msg_cap: i
     d[K.D_MSG_CAP] = msg_cap
     d[K.D_READINGS] = int(readings)
     d[K.D_EVENTS] = int(kernel == "events")
+    d[K.D_CELL_MIN] = K.CELL_MIN_ROBOTS if cell_min_robots is None else int(cell_min_robots)
     return d
 
 
 def simulate(scenario: Scenario, controllers: list[ControllerConfig] | ControllerConfig, seeds,
              *, series_every_steps: int = 0, record_readings: bool = False, msg_capacity: int = 0,
-             threads: int | None = None, kernel: str | None = None) -> BatchResult:
+             threads: int | None = None, kernel: str | None = None, cell_min_robots: int | None = None) -> BatchResult:
     """Run len(seeds) simulations; controllers is one config for all or one per seed.
 
     kernel: "events" (each robot jumps to its next event) or "stepped" (every robot, every step);
-    the results are identical (tests/test_kernels.py).
+    the results are identical (tests/test_kernels.py). cell_min_robots: swarms at least this large find
+    their neighbours through a cell list (default kernel.CELL_MIN_ROBOTS; results do not depend on it).
     """
     kernel = scenario.sim.kernel if kernel is None else kernel
     if kernel not in KERNELS:
@@ -119,7 +122,7 @@ def simulate(scenario: Scenario, controllers: list[ControllerConfig] | Controlle
     numba.set_num_threads(max(1, min(n_threads, numba.config.NUMBA_NUM_THREADS)))
     try:
         while True:
-            dims = _dims(sc, controllers, every, dec_cap, msg_capacity, record_readings, kernel)
+            dims = _dims(sc, controllers, every, dec_cap, msg_capacity, record_readings, kernel, cell_min_robots)
             out_ri = np.zeros((b, n, K.N_RI), np.int64)
             out_rf = np.zeros((b, n, K.N_RF))
             dec_step = np.zeros((b, n, dec_cap), np.int64)

@@ -40,8 +40,9 @@ P_SIZE, P_RADIUS, P_STEP, P_DTHETA, P_RANGE_MM, P_NOISE_MM, P_TILE, P_COMM_RANGE
 N_PHYS = 11
 # dims: int64 scenario constants
 (D_N, D_TILES, D_STEPS, D_TURN_MAX, D_PAUSE, D_LATENCY, D_SERIES_EVERY, D_DEC_CAP, D_MSG_CAP, D_READINGS,
- D_EVENTS) = range(11)
-N_DIMS = 11
+ D_EVENTS, D_CELL_MIN) = range(12)
+N_DIMS = 12
+CELL_MIN_ROBOTS = 32  # swarms this large find neighbours through a cell list (D_CELL_MIN)
 # per-run controller parameters
 CI_TAU, CI_S, CI_H, CI_FEEDBACK = range(4)
 N_CI = 4
@@ -65,6 +66,26 @@ def _read(layout, k, i, x, y, c, s, xs, ys, phys, step_k):
     if phys[P_NOISE_MM] == 0.0:
         return e
     return noisy_reading_mm(e, phys[P_NOISE_MM], rng.sensor_normal(step_k, k), phys[P_RANGE_MM])
+
+
+@njit(cache=True)
+def _cell_neighbours(i, cell, n_cells, head, nxt, xs, ys, nbx, nby, nbi):
+    """Current positions of the robots (other than i) in the 3 x 3 cells around `cell`, written into
+    nbx, nby (indices into nbi); returns how many."""
+    m = 0
+    cx = cell % n_cells
+    cy = cell // n_cells
+    for gy in range(max(cy - 1, 0), min(cy + 2, n_cells)):
+        for gx in range(max(cx - 1, 0), min(cx + 2, n_cells)):
+            j = head[gy * n_cells + gx]
+            while j >= 0:
+                if j != i:
+                    nbx[m] = xs[j]
+                    nby[m] = ys[j]
+                    nbi[m] = j
+                    m += 1
+                j = nxt[j]
+    return m
 
 
 @njit(cache=True)
@@ -215,7 +236,7 @@ def front_body_gap_m(lx, ly, layout, thr_m):
 
 
 @njit(cache=True)
-def wall_trivial_steps(k, moving, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
+def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
                        seg_x_i, seg_y_i, seg_th_i, seg_k_i, dtheta, noise_key_i, t_first, d_mm, noise_mm, band_mm,
                        range_mm):
     """How many of the next k steps of an RW segment (neighbours already out of reach) read no front
@@ -224,7 +245,8 @@ def wall_trivial_steps(k, moving, x, y, c, s, vx, vy, cmd_i, layout, size_m, ste
     Forward: each front sensor's wall distance along its ray shrinks linearly with the step count, so
     steps where all are above the noise band (d + bound) are skipped in closed form; at a step inside
     the band only the sensors in it are read, exactly (walls only, the same arithmetic as the stepped
-    kernel) with their counter-based noise. Spins near a wall: a cheap rotation recurrence filters the
+    kernel) with their counter-based noise. A forward segment blocked by a wall stands still: its
+    in-band sensors are read at every step. Spins near a wall: a cheap rotation recurrence filters the
     steps, and only those whose sensors may be inside the band are read exactly. The linear and
     recurrence values only select what to read, with a margin far above their rounding error."""
     eps = 1e-9
@@ -233,6 +255,16 @@ def wall_trivial_steps(k, moving, x, y, c, s, vx, vy, cmd_i, layout, size_m, ste
         return k  # the centre stays farther than the front sensors' reach from every wall
     thr_f = thr_m + 1e-9
     m = 0
+    if blocked:  # standing still against a wall, heading fixed: the same exact readings at every step
+        need = _front_in_band(layout, x, y, c, s, size_m, thr_f)
+        if need == 0:
+            return k
+        while m < k:
+            if _triggers(layout, need, x, y, c, s, size_m, range_mm, noise_mm,
+                         rng.step_key(noise_key_i, t_first + m), d_mm, band_mm):
+                return m
+            m += 1
+        return k
     if moving:
         # per sensor and axis: wall distance along the ray at the first step, and its loss per step
         d00 = d01 = d10 = d11 = d20 = d21 = d30 = d31 = math.inf
@@ -352,7 +384,7 @@ def trivial_steps(i, st, cmd_i, fwd_i, turn_i, turn_cmd_i, pause_i, phase_i, tau
         if gap < 0.0:
             return 0
         k = min(k, int(gap / closing) + 1)
-    return wall_trivial_steps(k, moving, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
+    return wall_trivial_steps(k, moving, False, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
                               seg_x_i, seg_y_i, seg_th_i, seg_k_i, dtheta, noise_key_i, t_first, d_mm, noise_mm,
                               band_mm, range_mm)
 
@@ -403,6 +435,21 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
     min_d2 = 4.0 * radius_m * radius_m
     comm_r2 = comm_range * comm_range
 
+    # cell list (large swarms): linked lists of robots per square cell at least one sensing reach wide,
+    # rebuilt from the start-of-step poses; sensing and contact look at the 3 x 3 cells around a robot
+    use_cells = n >= dims[D_CELL_MIN]
+    off_all = 0.0
+    for k in range(layout.shape[0]):
+        off_all = max(off_all, math.sqrt(layout[k, 0] * layout[k, 0] + layout[k, 1] * layout[k, 1]))
+    cell_reach = max(range_mm / 1000.0 + off_all + radius_m, clear_m + radius_m, 2.0 * radius_m + 2.0 * step_m) + 1e-6
+    n_cells = max(1, int(size_m / cell_reach)) if use_cells else 1
+    cell_w = size_m / n_cells
+    cell_head = np.full(n_cells * n_cells, -1, np.int64)
+    cell_next = np.full(n, -1, np.int64)
+    cell_of = np.zeros(n, np.int64)
+    nbx = np.zeros(n)
+    nby = np.zeros(n)
+    nbi = np.zeros(n, np.int64)
     # pose and motion segments
     xs = x0.copy()
     ys = y0.copy()
@@ -552,11 +599,32 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
             if not any_active:
                 continue  # a sample-only stop
 
+        if use_cells:
+            for i in range(n):
+                cell_head[cell_of[i]] = -1
+            for i in range(n):
+                cx = min(max(int(xs[i] / cell_w), 0), n_cells - 1)
+                cy = min(max(int(ys[i] / cell_w), 0), n_cells - 1)
+                cell_of[i] = cy * n_cells + cx
+                cell_next[i] = cell_head[cell_of[i]]
+                cell_head[cell_of[i]] = i
+
         # -- (2) one FSM transition per robot, on start-of-step poses
         for i in range(n):
             if not active[i]:
                 continue
             ri[i, R_STEPPED] += 1
+            # the robots robot i may sense: all, or those of the 3 x 3 cells around it (self index -1)
+            m_nb = 0
+            self_i = i
+            if use_cells and (fsm[i] == RW or fsm[i] == CA):
+                m_nb = _cell_neighbours(i, cell_of[i], n_cells, cell_head, cell_next, xs, ys, nbx, nby, nbi)
+                self_i = -1
+                sx = nbx[:m_nb]
+                sy = nby[:m_nb]
+            else:
+                sx = xs[:n]
+                sy = ys[:n]
             st = fsm[i]
             if st == CA:
                 ca_run[i] += 1
@@ -568,9 +636,9 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
             new_cmd = cmd[i]
             if st == RW:
                 near = False
-                if not (can_skip and front_clear(i, xs[i], ys[i], xs, ys, size_m, clear_m, clear_robot2)):
-                    near = front_below_d(layout, i, xs[i], ys[i], cos_th[i], sin_th[i], xs, ys, size_m, radius_m,
-                                         range_mm, noise_mm, rng.step_key(noise_key[i], t), d_mm, band_mm)
+                if not (can_skip and front_clear(self_i, xs[i], ys[i], sx, sy, size_m, clear_m, clear_robot2)):
+                    near = front_below_d(layout, self_i, xs[i], ys[i], cos_th[i], sin_th[i], sx, sy, size_m,
+                                         radius_m, range_mm, noise_mm, rng.step_key(noise_key[i], t), d_mm, band_mm)
                 if near:
                     fsm[i] = CA
                 else:
@@ -593,7 +661,7 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                             turn_cmd[i] = RIGHT
                         draws[i] += 1
             elif st == CA:
-                act = ca_transition(layout, i, xs[i], ys[i], cos_th[i], sin_th[i], xs, ys, size_m, radius_m,
+                act = ca_transition(layout, self_i, xs[i], ys[i], cos_th[i], sin_th[i], sx, sy, size_m, radius_m,
                                     range_mm, noise_mm, rng.step_key(noise_key[i], t), d_mm, readings)
                 if act < 0:
                     fsm[i] = RW
@@ -711,7 +779,15 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                     nx = seg_x[i] - k * seg_dx[i]
                     ny = seg_y[i] - k * seg_dy[i]
                 free = lo <= nx <= hi and lo <= ny <= hi
-                if free:
+                if free and use_cells:  # robots moved at most one step since the cells were built
+                    m_nb = _cell_neighbours(i, cell_of[i], n_cells, cell_head, cell_next, xs, ys, nbx, nby, nbi)
+                    for q in range(m_nb):
+                        dx = nx - nbx[q]
+                        dy = ny - nby[q]
+                        if dx * dx + dy * dy < min_d2:
+                            free = False
+                            break
+                elif free:
                     for j in range(n):
                         if j != i:
                             dx = nx - xs[j]

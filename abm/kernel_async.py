@@ -35,7 +35,7 @@ from abm.betainc import betainc
 from abm.controller import (BACKWARD, FORWARD, LEFT, RIGHT, SIDE_BLACK, SIDE_NONE, SIDE_WHITE, STOP,
                             ca_transition, credibility_side, front_below_d, front_clear)
 from abm.kernel import (CA, CF_ALPHA0, CF_BETA0, CF_D_MM, CF_P_C, CF_THETA, CHECK, CI_FEEDBACK, CI_H, CI_S,
-                        CI_TAU, D_DEC_CAP, D_LATENCY, D_MSG_CAP, D_N, D_PAUSE, D_READINGS, D_SERIES_EVERY, D_STEPS, D_TILES,
+                        CI_TAU, D_CELL_MIN, D_DEC_CAP, D_EVENTS, D_LATENCY, D_MSG_CAP, D_N, D_PAUSE, D_READINGS, D_SERIES_EVERY, D_STEPS, D_TILES,
                         D_TURN_MAX, F_ALPHA, F_BELIEF, F_BETA, F_THETA, F_X, F_Y, OBS, P_COMM_RANGE, P_DROP, P_DTHETA,
                         P_FLIP, P_FRONT_OFF, P_NOISE_MM, P_RADIUS, P_RANGE_MM, P_SIZE, P_STEP, P_TILE, PAUSE,
                         PULL, R_CA_LONGEST, R_CA_STEPS, R_CONSUMED, R_DELIVERED, R_DROPPED, R_FINAL, R_FIRST,
@@ -248,8 +248,18 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             elif st == RW and can_skip:
                 k = rw_window(cmd[j], fwd[j], turn[j], turn_cmd[j], phase[j], tau)
                 moving = fwd[j] > 0
+                blocked = False
                 if moving:
-                    k = _centre_limit(k, xs[j], ys[j], seg_dx[j], seg_dy[j], size_m, radius_m, eps)
+                    # a forward move that would leave the arena does not happen, now or at any later step of
+                    # the segment (the target pose stays the same): the robot stands still
+                    kk = seg_k[j] + 1
+                    nx = seg_x[j] + kk * seg_dx[j]
+                    ny = seg_y[j] + kk * seg_dy[j]
+                    if not (lo <= nx <= hi and lo <= ny <= hi):
+                        blocked = True
+                        moving = False
+                    else:
+                        k = _centre_limit(k, xs[j], ys[j], seg_dx[j], seg_dy[j], size_m, radius_m, eps)
                 k = min(k, limit - t)
                 if k > 0:
                     for i in range(n):
@@ -285,13 +295,18 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                             break
                         k = min(k, int(gap / closing) + 1)
                     if k > 0:
-                        k = wall_trivial_steps(k, moving, xs[j], ys[j], cos_th[j], sin_th[j], seg_dx[j], seg_dy[j],
+                        k = wall_trivial_steps(k, moving, blocked, xs[j], ys[j], cos_th[j], sin_th[j], seg_dx[j], seg_dy[j],
                                                cmd[j], layout, size_m, step_m, thr_m, clear_m, seg_x[j], seg_y[j],
                                                seg_th[j], seg_k[j], dtheta, noise_key[j], t, d_mm, noise_mm,
                                                band_mm, range_mm)
             k = min(k, limit - t)
             if k > 0:
-                if st == RW and cmd[j] == FORWARD:
+                if st == RW and cmd[j] == FORWARD and blocked:
+                    for m in range(k):
+                        hx[j, (t + m) & hmask] = xs[j]
+                        hy[j, (t + m) & hmask] = ys[j]
+                    fwd[j] -= k
+                elif st == RW and cmd[j] == FORWARD:
                     for m in range(k):
                         hx[j, (t + m) & hmask] = seg_x[j] + (seg_k[j] + m) * seg_dx[j]
                         hy[j, (t + m) & hmask] = seg_y[j] + (seg_k[j] + m) * seg_dy[j]
@@ -558,18 +573,24 @@ def simulate_batch(white, x0, y0, th0, run_keys, ci, cf, phys, dims, layout, cor
                    out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
                    ser_cov, ser_read, msg_log, msg_count, out_covered):
     """prange over runs: the asynchronous kernel where it applies (radio latency 1, unlimited range,
-    no message log), else `kernel.simulate_run` in its synchronous event mode (dims[D_EVENTS] = 1)."""
-    use_async = dims[D_LATENCY] == 1 and phys[P_COMM_RANGE] == math.inf and dims[D_MSG_CAP] == 0
+    no message log, fewer robots than the cell-list threshold), else `kernel.simulate_run`: in its
+    synchronous event mode, or for swarms that use the cell list, time-stepped (the event engines'
+    neighbour bookkeeping is O(n) per event; the cell list keeps a step near O(1) per robot)."""
+    big = dims[D_N] >= dims[D_CELL_MIN]
+    use_async = (not big) and dims[D_LATENCY] == 1 and phys[P_COMM_RANGE] == math.inf and dims[D_MSG_CAP] == 0
+    dims_run = dims.copy()
+    if big:
+        dims_run[D_EVENTS] = 0
     for b in prange(white.shape[0]):
         if use_async:
             out_covered[b] = simulate_run_async(
-                white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims, layout, correct[b],
+                white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims_run, layout, correct[b],
                 out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
                 ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1],
             )
         else:
             out_covered[b] = simulate_run(
-                white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims, layout, correct[b],
+                white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims_run, layout, correct[b],
                 out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
                 ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1],
             )

@@ -66,3 +66,21 @@ def test_event_mode_skips_steps():
     sc = Scenario.from_config(make_cfg(duration_s=900.0))
     b = simulate(sc, EMPIRICAL, list(range(4)), kernel="events")
     assert b.robot_int[..., K.R_STEPPED].sum() < 0.7 * b.robot_int[..., K.R_STEPPED].size * sc.n_steps
+
+
+@pytest.mark.parametrize("n,kernel", [(40, "stepped"), (40, "events"), (120, "stepped")])
+def test_cell_list_changes_nothing(n, kernel):
+    """Large swarms find neighbours through a cell list; results equal the all-pairs loops bit for bit
+    (crowded: the paper's density and a denser arena, so robots sense and block each other)."""
+    from abm.bench import swarm_scenario
+
+    cfg = make_cfg()
+    for sc in (swarm_scenario(cfg, n, 60.0), Scenario.from_config(make_cfg(duration_s=60.0, robot={"n": n}))):
+        if sc.arena.size_m == 1.0 and n > 60:
+            continue  # cannot place 120 bodies in 1 m at random
+        seeds = [0, 1, 2]
+        ref = simulate(sc, OPT_U_PLUS, seeds, kernel="stepped", cell_min_robots=10**9, series_every_steps=500)
+        got = simulate(sc, OPT_U_PLUS, seeds, kernel=kernel, cell_min_robots=8, series_every_steps=500)
+        _assert_same(ref, got)
+        # the run exercised what the cell list answers: collision avoidance near other robots
+        assert ref.robot_int[..., K.R_CA_STEPS].sum() > 0
