@@ -70,7 +70,7 @@ class SimConfig:
     decisions_capacity: int = 256  # per robot; doubled automatically on overflow
     threads: Optional[int] = None  # numba threads for a batch; None: all cores
     batch_size: int = 64  # runs per batched engine call
-    kernel: str = "stepped"  # stepped (every step) | events (robots jump to their next event); identical results
+    kernel: str = "events"  # events (robots run on their own clocks, jumping trivial stretches) | stepped; identical results
 
 
 @dataclass

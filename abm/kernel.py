@@ -238,7 +238,7 @@ def front_body_gap_m(lx, ly, layout, thr_m):
 @njit(cache=True)
 def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
                        seg_x_i, seg_y_i, seg_th_i, seg_k_i, dtheta, noise_key_i, t_first, d_mm, noise_mm, band_mm,
-                       range_mm):
+                       range_mm, can_skip):
     """How many of the next k steps of an RW segment (neighbours already out of reach) read no front
     sensor below d.
 
@@ -250,8 +250,12 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
     steps, and only those whose sensors may be inside the band are read exactly. The linear and
     recurrence values only select what to read, with a margin far above their rounding error."""
     eps = 1e-9
+    if not can_skip:
+        # d + noise bound exceeds the range: an empty reading (range + noise) may read < d, so every
+        # front sensor is inside the band at every step
+        thr_m = math.inf
     wall = min(min(x, y), min(size_m - x, size_m - y)) - eps
-    if wall >= clear_m + (step_m * k if moving else 0.0):
+    if wall >= clear_m + (step_m * k if moving else 0.0) and can_skip:
         return k  # the centre stays farther than the front sensors' reach from every wall
     thr_f = thr_m + 1e-9
     m = 0
@@ -386,7 +390,7 @@ def trivial_steps(i, st, cmd_i, fwd_i, turn_i, turn_cmd_i, pause_i, phase_i, tau
         k = min(k, int(gap / closing) + 1)
     return wall_trivial_steps(k, moving, False, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
                               seg_x_i, seg_y_i, seg_th_i, seg_k_i, dtheta, noise_key_i, t_first, d_mm, noise_mm,
-                              band_mm, range_mm)
+                              band_mm, range_mm, True)
 
 
 @njit(cache=True)

@@ -32,6 +32,7 @@ from numba import njit, prange, uint64
 
 from abm import rng
 from abm.betainc import betainc
+from abm.sensing import exact_reading_mm, noisy_reading_mm
 from abm.controller import (BACKWARD, FORWARD, LEFT, RIGHT, SIDE_BLACK, SIDE_NONE, SIDE_WHITE, STOP,
                             ca_transition, credibility_side, front_below_d, front_clear)
 from abm.kernel import (CA, CF_ALPHA0, CF_BETA0, CF_D_MM, CF_P_C, CF_THETA, CHECK, CI_FEEDBACK, CI_H, CI_S,
@@ -74,6 +75,127 @@ def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_va
         b_cnt[slot] = 0
         absorbed += 1
     return absorbed
+
+
+@njit(cache=True)
+def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, fwd, phase, pause_ctr, tau,
+                         seg_x, seg_y, seg_dx, seg_dy, seg_k, hx, hy, hmask, noise_key, layout, size_m, radius_m,
+                         step_m, range_mm, noise_mm, d_mm, band_mm, reach, members, mx, my):
+    """Robots pressed against each other stand still: how many steps from t can the cluster around
+    robot j (robots within `reach` of a member, all at clock t) skip in closed form?
+
+    Every member must stand still for the whole window: PAUSE with the wheels stopped, or RW driving
+    forward into a wall or a member (a move that does not happen, and keeps not happening while
+    nobody moves), with no observation tick and its forward count left. Each RW member's front
+    readings are then fixed (walls and the other members' bodies) and only its counter-based noise
+    changes from step to step. Every other robot must stay out of reach (one step length per step,
+    plus how far its clock lags). Returns (steps, members); members[:m] are written."""
+    n = xs.shape[0]
+    min_d2 = 4.0 * radius_m * radius_m
+    cap = members.shape[0]
+    members[0] = j
+    m = 1
+    head = 0
+    while head < m:
+        a = members[head]
+        head += 1
+        for i in range(n):
+            known = False
+            for q in range(m):
+                if members[q] == i:
+                    known = True
+            if known:
+                continue
+            ct = clock[i]
+            if ct > t:
+                px = hx[i, t & hmask]
+                py = hy[i, t & hmask]
+                lag_m = 0.0
+            else:
+                px = xs[i]
+                py = ys[i]
+                lag_m = step_m * (t - ct)
+            dx = px - xs[a]
+            dy = py - ys[a]
+            if dx * dx + dy * dy < (reach + lag_m) * (reach + lag_m):
+                if ct != t or m == cap:
+                    return 0, m
+                members[m] = i
+                m += 1
+    for q in range(m):
+        mx[q] = xs[members[q]]
+        my[q] = ys[members[q]]
+    lo = radius_m
+    hi = size_m - radius_m
+    k = limit - t
+    for q in range(m):
+        i = members[q]
+        if fsm[i] == PAUSE and cmd[i] == STOP:
+            k = min(k, pause_ctr[i])
+        elif fsm[i] == RW and cmd[i] == FORWARD and fwd[i] > 0 and phase[i] != 0:
+            k = min(k, min(tau - phase[i], fwd[i]))
+            kk = seg_k[i] + 1
+            nx = seg_x[i] + kk * seg_dx[i]
+            ny = seg_y[i] + kk * seg_dy[i]
+            blocked = not (lo <= nx <= hi and lo <= ny <= hi)
+            if not blocked:
+                for p in range(m):
+                    if p != q and (nx - mx[p]) * (nx - mx[p]) + (ny - my[p]) * (ny - my[p]) < min_d2:
+                        blocked = True
+                        break
+            if not blocked:
+                return 0, m
+        else:
+            return 0, m
+        if k <= 0:
+            return 0, m
+    if m == 1:
+        return 0, m  # alone: the single-robot skip covers it
+    for q in range(m):
+        a = members[q]
+        for i in range(n):
+            known = False
+            for p in range(m):
+                if members[p] == i:
+                    known = True
+            if known:
+                continue
+            ct = clock[i]
+            if ct > t:
+                px = hx[i, t & hmask]
+                py = hy[i, t & hmask]
+                lag_m = 0.0
+            else:
+                px = xs[i]
+                py = ys[i]
+                lag_m = step_m * (t - ct)
+            dx = px - xs[a]
+            dy = py - ys[a]
+            gap = math.sqrt(dx * dx + dy * dy) - lag_m - reach
+            if gap < 0.0:
+                return 0, m
+            k = min(k, int(gap / step_m) + 1)
+    for q in range(m):
+        i = members[q]
+        if fsm[i] != RW:
+            continue
+        for sn in range(4):
+            e = exact_reading_mm(layout, sn, xs[i], ys[i], cos_th[i], sin_th[i], size_m, mx[:m], my[:m], q,
+                                 radius_m, range_mm)
+            if e - band_mm >= d_mm:
+                continue
+            if e + band_mm < d_mm or noise_mm == 0.0:
+                if e < d_mm or e + band_mm < d_mm:
+                    return 0, m
+                continue
+            for step in range(k):
+                sk = rng.step_key(noise_key[i], t + step)
+                if noisy_reading_mm(e, noise_mm, rng.sensor_normal(sk, sn), range_mm) < d_mm:
+                    k = step
+                    break
+            if k <= 0:
+                return 0, m
+    return k, m
 
 
 @njit(cache=True)
@@ -194,6 +316,9 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     nby = np.zeros(n)
     ncx = np.zeros(n)
     ncy = np.zeros(n)
+    members = np.zeros(min(n, 8), np.int64)  # a cluster of robots standing still together
+    mx_cl = np.zeros(min(n, 8))
+    my_cl = np.zeros(min(n, 8))
     rec = 0
     n_rec = ser_pose.shape[0]
 
@@ -245,7 +370,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             k = 0
             if st == PAUSE and cmd[j] == STOP:
                 k = pause_ctr[j]
-            elif st == RW and can_skip:
+            elif st == RW:
                 k = rw_window(cmd[j], fwd[j], turn[j], turn_cmd[j], phase[j], tau)
                 moving = fwd[j] > 0
                 blocked = False
@@ -298,7 +423,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                         k = wall_trivial_steps(k, moving, blocked, xs[j], ys[j], cos_th[j], sin_th[j], seg_dx[j], seg_dy[j],
                                                cmd[j], layout, size_m, step_m, thr_m, clear_m, seg_x[j], seg_y[j],
                                                seg_th[j], seg_k[j], dtheta, noise_key[j], t, d_mm, noise_mm,
-                                               band_mm, range_mm)
+                                               band_mm, range_mm, can_skip)
             k = min(k, limit - t)
             if k > 0:
                 if st == RW and cmd[j] == FORWARD and blocked:
@@ -334,6 +459,37 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 clock[j] = t + k
                 first = False
                 continue
+
+            # robots pressed against each other stand still together
+            if st == RW and cmd[j] == FORWARD and fwd[j] > 0 and phase[j] != 0:
+                kk = seg_k[j] + 1
+                nx = seg_x[j] + kk * seg_dx[j]
+                ny = seg_y[j] + kk * seg_dy[j]
+                touching = False
+                for i in range(n):
+                    if i != j and clock[i] == t and (nx - xs[i]) * (nx - xs[i]) + (ny - ys[i]) * (ny - ys[i]) < min_d2:
+                        touching = True
+                        break
+                if touching:
+                    k, m_cl = static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, fwd, phase,
+                                                   pause_ctr, tau, seg_x, seg_y, seg_dx, seg_dy, seg_k, hx, hy, hmask,
+                                                   noise_key, layout, size_m, radius_m, step_m, range_mm, noise_mm,
+                                                   d_mm, band_mm, r_rw, members, mx_cl, my_cl)
+                    if k > 0:
+                        for q in range(m_cl):
+                            i = members[q]
+                            for mm in range(k):
+                                hx[i, (t + mm) & hmask] = xs[i]
+                                hy[i, (t + mm) & hmask] = ys[i]
+                            if fsm[i] == RW:
+                                fwd[i] -= k
+                            else:
+                                pause_ctr[i] -= k
+                            ca_run[i] = 0
+                            phase[i] = (phase[i] + k) % tau
+                            clock[i] = t + k
+                        first = False
+                        continue
 
             # one step t of robot j: may it go, and which robots can it sense or touch?
             if st == PULL and others_min < t:

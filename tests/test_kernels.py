@@ -84,3 +84,21 @@ def test_cell_list_changes_nothing(n, kernel):
         _assert_same(ref, got)
         # the run exercised what the cell list answers: collision avoidance near other robots
         assert ref.robot_int[..., K.R_CA_STEPS].sum() > 0
+
+
+@pytest.mark.parametrize("feedback", [False, True], ids=["u-", "u+"])
+def test_event_mode_equals_stepped_over_the_search_space(feedback):
+    """24 particles drawn uniformly from the paper's bounds (Table I), 2 seeds each, one batch."""
+    from abm.pso.config import named_bounds
+
+    lower, upper = (np.asarray(b) for b in named_bounds("paper"))
+    rng = np.random.default_rng(7 + feedback)
+    pos = rng.uniform(lower, upper, size=(24, 4))
+    ctrls = [ControllerConfig(tau=int(p[0]), s=int(p[1]), d_mm=float(p[2]), h=int(p[3]), feedback=feedback)
+             for p in pos for _ in range(2)]
+    seeds = [k for _ in range(24) for k in (11, 12)]
+    sc = Scenario.from_config(make_cfg(duration_s=300.0))
+    a = simulate(sc, ctrls, seeds, kernel="stepped", series_every_steps=400)
+    b = simulate(sc, ctrls, seeds, kernel="events", series_every_steps=400)
+    _assert_same(a, b)
+    assert (b.robot_int[..., K.R_STEPPED] < a.robot_int[..., K.R_STEPPED]).mean() > 0.9
