@@ -99,7 +99,7 @@ def swarm_scenario(cfg: RunConfig, n: int, duration_s: float) -> Scenario:
 def bench_swarm_sizes(cfg: RunConfig, sizes, duration_s: float, ctrl: ControllerConfig) -> list[dict]:
     """Single-threaded cost per robot-step as the swarm grows at constant density: the stepped kernel
     with its cell list (from K.CELL_MIN_ROBOTS robots on), without it (all-pairs loops), and
-    sim.kernel=events (per-robot clocks below the cell-list threshold, the stepped cell-list kernel above)."""
+    sim.kernel=events (per-robot clocks up to kernel_async.ASYNC_MAX_ROBOTS, the stepped cell-list kernel above)."""
     rows = []
     variants = (("stepped", None), ("stepped", 10**9), ("events", None))
     for n in sizes:
@@ -129,8 +129,11 @@ def format_swarm_table(rows: list[dict]) -> str:
             f"{r['robots']:>7} {r['arena_m']:>10.3f} {r['stepped_ns_per_robot_step']:>14.1f} "
             f"{r['stepped_vs_first']:>8.2f}x {r['stepped_no_cells_ns_per_robot_step']:>15.1f} "
             f"{r['stepped_no_cells_vs_first']:>8.2f}x {r['events_ns_per_robot_step']:>13.1f} {r['events_vs_first']:>8.2f}x")
-    lines.append(f"(1 thread, constant density; ns/rs = nanoseconds per robot-step; cell list from "
-                 f"{K.CELL_MIN_ROBOTS} robots on; radio broadcast stays O(n) per message)")
+    from abm.kernel_async import ASYNC_MAX_ROBOTS
+
+    lines.append(f"(1 thread, constant density; ns/rs = nanoseconds per robot-step; stepped: cell list from "
+                 f"{K.CELL_MIN_ROBOTS} robots on; events: per-robot clocks up to {ASYNC_MAX_ROBOTS} robots, the "
+                 "stepped cell-list kernel above; radio broadcast stays O(n) per message)")
     return "\n".join(lines)
 
 

@@ -36,12 +36,16 @@ from abm.sensing import exact_reading_mm, noisy_reading_mm
 from abm.controller import (BACKWARD, FORWARD, LEFT, RIGHT, SIDE_BLACK, SIDE_NONE, SIDE_WHITE, STOP,
                             ca_transition, credibility_side, front_below_d, front_clear)
 from abm.kernel import (CA, CF_ALPHA0, CF_BETA0, CF_D_MM, CF_P_C, CF_THETA, CHECK, CI_FEEDBACK, CI_H, CI_S,
-                        CI_TAU, D_CELL_MIN, D_DEC_CAP, D_EVENTS, D_LATENCY, D_MSG_CAP, D_N, D_PAUSE, D_READINGS, D_SERIES_EVERY, D_STEPS, D_TILES,
+                        CI_TAU, D_DEC_CAP, D_EVENTS, D_LATENCY, D_MSG_CAP, D_N, D_PAUSE, D_READINGS,
+                        D_SERIES_EVERY, D_STEPS, D_TILES,
                         D_TURN_MAX, F_ALPHA, F_BELIEF, F_BETA, F_THETA, F_X, F_Y, OBS, P_COMM_RANGE, P_DROP, P_DTHETA,
                         P_FLIP, P_FRONT_OFF, P_NOISE_MM, P_RADIUS, P_RANGE_MM, P_SIZE, P_STEP, P_TILE, PAUSE,
                         PULL, R_CA_LONGEST, R_CA_STEPS, R_CONSUMED, R_DELIVERED, R_DROPPED, R_FINAL, R_FIRST,
                         R_FIRST_STEP, R_LAST_STEP, R_N_DEC, R_N_OBS, R_SENT, R_STEPPED, RW, SEND, _centre_limit,
                         _read, front_body_gap_m, rw_window, simulate_run, wall_trivial_steps)
+
+
+ASYNC_MAX_ROBOTS = 256
 
 
 @njit(cache=True)
@@ -729,10 +733,11 @@ def simulate_batch(white, x0, y0, th0, run_keys, ci, cf, phys, dims, layout, cor
                    out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
                    ser_cov, ser_read, msg_log, msg_count, out_covered):
     """prange over runs: the asynchronous kernel where it applies (radio latency 1, unlimited range,
-    no message log, fewer robots than the cell-list threshold), else `kernel.simulate_run`: in its
-    synchronous event mode, or for swarms that use the cell list, time-stepped (the event engines'
-    neighbour bookkeeping is O(n) per event; the cell list keeps a step near O(1) per robot)."""
-    big = dims[D_N] >= dims[D_CELL_MIN]
+    no message log, at most ASYNC_MAX_ROBOTS robots), else `kernel.simulate_run`: in its synchronous
+    event mode, or for larger swarms time-stepped with its cell list (the asynchronous kernel's
+    neighbour bookkeeping is O(n) per executed step: measured faster than the cell-list kernel up to
+    about 300 robots, slower beyond)."""
+    big = dims[D_N] > ASYNC_MAX_ROBOTS
     use_async = (not big) and dims[D_LATENCY] == 1 and phys[P_COMM_RANGE] == math.inf and dims[D_MSG_CAP] == 0
     dims_run = dims.copy()
     if big:

@@ -68,10 +68,11 @@ def test_event_mode_skips_steps():
     assert b.robot_int[..., K.R_STEPPED].sum() < 0.7 * b.robot_int[..., K.R_STEPPED].size * sc.n_steps
 
 
-@pytest.mark.parametrize("n,kernel", [(40, "stepped"), (40, "events"), (120, "stepped")])
+@pytest.mark.parametrize("n,kernel", [(40, "stepped"), (40, "events"), (120, "stepped"), (300, "events")])
 def test_cell_list_changes_nothing(n, kernel):
     """Large swarms find neighbours through a cell list; results equal the all-pairs loops bit for bit
-    (crowded: the paper's density and a denser arena, so robots sense and block each other)."""
+    (crowded: the paper's density and a denser arena, so robots sense and block each other). 40 robots
+    with kernel=events run the per-robot clocks; 300 robots (above ASYNC_MAX_ROBOTS) the cell list."""
     from abm.bench import swarm_scenario
 
     cfg = make_cfg()
