@@ -60,6 +60,89 @@ M_SEND_STEP, M_DELIVER_STEP, M_SENDER, M_RECEIVER, M_VALUE = range(5)
 N_M = 5
 
 
+# ---------------------------------------------------------------- FSM transitions shared by the kernels
+# (the rare states, inlined; the per-step paths stay written out in each kernel: factoring them into
+# inlined helpers was measured 40 % slower for the stepped kernel)
+
+
+@njit(cache=True, inline="always")
+def observe(i, x, y, tile_m, n_tiles, white, flip_p, flip_key, ri, alpha, beta, obs, last_colour, sampled):
+    """OBS: the colour under the centre (flipped with flip_p) enters the posterior; 1 if the tile is new."""
+    ix = min(max(int(x / tile_m), 0), n_tiles - 1)
+    iy = min(max(int(y / tile_m), 0), n_tiles - 1)
+    tile = iy * n_tiles + ix
+    colour = np.int64(white[tile])
+    if flip_p > 0.0 and rng.uniform01(rng.mix(flip_key[i], uint64(ri[i, R_N_OBS]))) < flip_p:
+        colour = 1 - colour
+    alpha[i] += colour
+    beta[i] += 1 - colour
+    obs[i] += 1
+    ri[i, R_N_OBS] += 1
+    last_colour[i] = colour
+    if sampled[tile]:
+        return 0
+    sampled[tile] = True
+    return 1
+
+
+@njit(cache=True, inline="always")
+def pull(i, alpha, beta, inbox_white, inbox_n, ri, pulled_a, pulled_b, side, decision, obs_start, theta, p_c):
+    """PULL: consume the inbox, test credibility; the next state (CHECK or RW)."""
+    alpha[i] += inbox_white[i]
+    beta[i] += inbox_n[i] - inbox_white[i]
+    ri[i, R_CONSUMED] += inbox_n[i]
+    inbox_white[i] = 0
+    inbox_n[i] = 0
+    pulled_a[i] = alpha[i]
+    pulled_b[i] = beta[i]
+    side[i] = credibility_side(alpha[i], beta[i], theta, p_c)
+    d = decision[i]
+    if (d == -1 and side[i] != SIDE_NONE) or (d == 1 and side[i] == SIDE_BLACK) or (d == 0 and side[i] == SIDE_WHITE):
+        return CHECK
+    obs_start[i] = 0
+    return RW
+
+
+@njit(cache=True, inline="always")
+def check(i, t, h, obs, obs_start, side, decision, ri, dec_step, dec_val, dec_cap):
+    """CHECK: decide now (h = 0) or after h more own observations; log the decision at t + 1."""
+    decide = False
+    if h == 0:
+        decide = True
+    else:
+        if obs_start[i] == 0:
+            obs_start[i] = obs[i]
+        if obs[i] - obs_start[i] >= h:
+            decide = True
+            obs_start[i] = 0
+    if decide:
+        new_d = 0 if side[i] == SIDE_BLACK else 1
+        decision[i] = new_d
+        k = ri[i, R_N_DEC]
+        if k < dec_cap:
+            dec_step[i, k] = t + 1
+            dec_val[i, k] = new_d
+        ri[i, R_N_DEC] += 1
+        if k == 0:
+            ri[i, R_FIRST] = new_d
+            ri[i, R_FIRST_STEP] = t + 1
+        ri[i, R_LAST_STEP] = t + 1
+
+
+@njit(cache=True)
+def write_outputs(ri, decision, xs, ys, ths, pulled_a, pulled_b, alpha, beta, theta, out_ri, out_rf):
+    for i in range(xs.shape[0]):
+        ri[i, R_FINAL] = decision[i]
+        for col in range(out_ri.shape[1]):
+            out_ri[i, col] = ri[i, col]
+        out_rf[i, F_X] = xs[i]
+        out_rf[i, F_Y] = ys[i]
+        out_rf[i, F_THETA] = ths[i]
+        out_rf[i, F_BELIEF] = betainc(pulled_a[i], pulled_b[i], theta)
+        out_rf[i, F_ALPHA] = alpha[i]
+        out_rf[i, F_BETA] = beta[i]
+
+
 @njit(cache=True)
 def _read(layout, k, i, x, y, c, s, xs, ys, phys, step_k):
     e = exact_reading_mm(layout, k, x, y, c, s, phys[P_SIZE], xs, ys, i, phys[P_RADIUS], phys[P_RANGE_MM])
@@ -678,20 +761,8 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                 else:
                     pause_ctr[i] -= 1
             elif st == OBS:
-                ix = min(max(int(xs[i] / tile_m), 0), n_tiles - 1)
-                iy = min(max(int(ys[i] / tile_m), 0), n_tiles - 1)
-                tile = iy * n_tiles + ix
-                colour = np.int64(white[tile])
-                if flip_p > 0.0 and rng.uniform01(rng.mix(flip_key[i], uint64(ri[i, R_N_OBS]))) < flip_p:
-                    colour = 1 - colour
-                alpha[i] += colour
-                beta[i] += 1 - colour
-                obs[i] += 1
-                ri[i, R_N_OBS] += 1
-                last_colour[i] = colour
-                if not sampled[tile]:
-                    sampled[tile] = True
-                    covered += 1
+                covered += observe(i, xs[i], ys[i], tile_m, n_tiles, white, flip_p, flip_key, ri, alpha, beta, obs,
+                                   last_colour, sampled)
                 fsm[i] = SEND
             elif st == SEND:
                 value = decision[i] if (feedback and decision[i] != -1) else last_colour[i]
@@ -719,43 +790,10 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                         ri[i, R_DROPPED] += 1
                 fsm[i] = PULL
             elif st == PULL:
-                alpha[i] += inbox_white[i]
-                beta[i] += inbox_n[i] - inbox_white[i]
-                ri[i, R_CONSUMED] += inbox_n[i]
-                inbox_white[i] = 0
-                inbox_n[i] = 0
-                pulled_a[i] = alpha[i]
-                pulled_b[i] = beta[i]
-                side[i] = credibility_side(alpha[i], beta[i], theta, p_c)
-                d = decision[i]
-                if (d == -1 and side[i] != SIDE_NONE) or (d == 1 and side[i] == SIDE_BLACK) or (
-                        d == 0 and side[i] == SIDE_WHITE):
-                    fsm[i] = CHECK
-                else:
-                    obs_start[i] = 0
-                    fsm[i] = RW
+                fsm[i] = pull(i, alpha, beta, inbox_white, inbox_n, ri, pulled_a, pulled_b, side, decision, obs_start,
+                              theta, p_c)
             else:  # CHECK
-                decide = False
-                if h == 0:
-                    decide = True
-                else:
-                    if obs_start[i] == 0:
-                        obs_start[i] = obs[i]
-                    if obs[i] - obs_start[i] >= h:
-                        decide = True
-                        obs_start[i] = 0
-                if decide:
-                    new_d = 0 if side[i] == SIDE_BLACK else 1
-                    decision[i] = new_d
-                    k = ri[i, R_N_DEC]
-                    if k < dec_cap:
-                        dec_step[i, k] = t + 1
-                        dec_val[i, k] = new_d
-                    ri[i, R_N_DEC] += 1
-                    if k == 0:
-                        ri[i, R_FIRST] = new_d
-                        ri[i, R_FIRST_STEP] = t + 1
-                    ri[i, R_LAST_STEP] = t + 1
+                check(i, t, h, obs, obs_start, side, decision, ri, dec_step, dec_val, dec_cap)
                 fsm[i] = RW
             if new_cmd != cmd[i]:
                 cmd[i] = new_cmd
@@ -823,16 +861,7 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
         else:
             t += 1
 
-    for i in range(n):
-        ri[i, R_FINAL] = decision[i]
-        for col in range(out_ri.shape[1]):
-            out_ri[i, col] = ri[i, col]
-        out_rf[i, F_X] = xs[i]
-        out_rf[i, F_Y] = ys[i]
-        out_rf[i, F_THETA] = ths[i]
-        out_rf[i, F_BELIEF] = betainc(pulled_a[i], pulled_b[i], theta)
-        out_rf[i, F_ALPHA] = alpha[i]
-        out_rf[i, F_BETA] = beta[i]
+    write_outputs(ri, decision, xs, ys, ths, pulled_a, pulled_b, alpha, beta, theta, out_ri, out_rf)
     msg_count[0] = n_logged
     return covered
 

@@ -33,16 +33,15 @@ from numba import njit, prange, uint64
 from abm import rng
 from abm.betainc import betainc
 from abm.sensing import exact_reading_mm, noisy_reading_mm
-from abm.controller import (BACKWARD, FORWARD, LEFT, RIGHT, SIDE_BLACK, SIDE_NONE, SIDE_WHITE, STOP,
-                            ca_transition, credibility_side, front_below_d, front_clear)
-from abm.kernel import (CA, CF_ALPHA0, CF_BETA0, CF_D_MM, CF_P_C, CF_THETA, CHECK, CI_FEEDBACK, CI_H, CI_S,
-                        CI_TAU, D_DEC_CAP, D_EVENTS, D_LATENCY, D_MSG_CAP, D_N, D_PAUSE, D_READINGS,
-                        D_SERIES_EVERY, D_STEPS, D_TILES,
-                        D_TURN_MAX, F_ALPHA, F_BELIEF, F_BETA, F_THETA, F_X, F_Y, OBS, P_COMM_RANGE, P_DROP, P_DTHETA,
-                        P_FLIP, P_FRONT_OFF, P_NOISE_MM, P_RADIUS, P_RANGE_MM, P_SIZE, P_STEP, P_TILE, PAUSE,
-                        PULL, R_CA_LONGEST, R_CA_STEPS, R_CONSUMED, R_DELIVERED, R_DROPPED, R_FINAL, R_FIRST,
-                        R_FIRST_STEP, R_LAST_STEP, R_N_DEC, R_N_OBS, R_SENT, R_STEPPED, RW, SEND, _centre_limit,
-                        _read, front_body_gap_m, rw_window, simulate_run, wall_trivial_steps)
+from abm.controller import (BACKWARD, FORWARD, LEFT, RIGHT, SIDE_NONE, STOP, ca_transition, front_below_d,
+                            front_clear)
+from abm.kernel import (CA, CF_ALPHA0, CF_BETA0, CF_D_MM, CF_P_C, CF_THETA, CI_FEEDBACK, CI_H, CI_S, CI_TAU, D_DEC_CAP,
+                        D_EVENTS, D_LATENCY, D_MSG_CAP, D_N, D_PAUSE, D_READINGS, D_SERIES_EVERY, D_STEPS, D_TILES,
+                        D_TURN_MAX, OBS, P_COMM_RANGE, P_DROP, P_DTHETA, P_FLIP, P_FRONT_OFF, P_NOISE_MM, P_RADIUS,
+                        P_RANGE_MM, P_SIZE, P_STEP, P_TILE, PAUSE, PULL, R_CA_LONGEST, R_CA_STEPS, R_DELIVERED,
+                        R_DROPPED, R_FINAL, R_FIRST, R_FIRST_STEP, R_LAST_STEP, R_SENT, R_STEPPED, RW, SEND,
+                        _centre_limit, _read, check, front_body_gap_m, observe, pull, rw_window, simulate_run,
+                        wall_trivial_steps, write_outputs)
 
 
 ASYNC_MAX_ROBOTS = 256
@@ -604,20 +603,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 else:
                     pause_ctr[j] -= 1
             elif st == OBS:
-                ix = min(max(int(xs[j] / tile_m), 0), n_tiles - 1)
-                iy = min(max(int(ys[j] / tile_m), 0), n_tiles - 1)
-                tile = iy * n_tiles + ix
-                colour = np.int64(white[tile])
-                if flip_p > 0.0 and rng.uniform01(rng.mix(flip_key[j], uint64(ri[j, R_N_OBS]))) < flip_p:
-                    colour = 1 - colour
-                alpha[j] += colour
-                beta[j] += 1 - colour
-                obs[j] += 1
-                ri[j, R_N_OBS] += 1
-                last_colour[j] = colour
-                if not sampled[tile]:
-                    sampled[tile] = True
-                    covered += 1
+                covered += observe(j, xs[j], ys[j], tile_m, n_tiles, white, flip_p, flip_key, ri, alpha, beta, obs,
+                                   last_colour, sampled)
                 fsm[j] = SEND
             elif st == SEND:
                 value = decision[j] if (feedback and decision[j] != -1) else last_colour[j]
@@ -633,43 +620,10 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 # every other robot has executed step t - 1: all sends of steps < t are complete
                 absorbed = absorb_sends(absorbed, t, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key,
                                         drop_p, inbox_white, inbox_n, ri)
-                alpha[j] += inbox_white[j]
-                beta[j] += inbox_n[j] - inbox_white[j]
-                ri[j, R_CONSUMED] += inbox_n[j]
-                inbox_white[j] = 0
-                inbox_n[j] = 0
-                pulled_a[j] = alpha[j]
-                pulled_b[j] = beta[j]
-                side[j] = credibility_side(alpha[j], beta[j], theta, p_c)
-                dcur = decision[j]
-                if (dcur == -1 and side[j] != SIDE_NONE) or (dcur == 1 and side[j] == SIDE_BLACK) or (
-                        dcur == 0 and side[j] == SIDE_WHITE):
-                    fsm[j] = CHECK
-                else:
-                    obs_start[j] = 0
-                    fsm[j] = RW
+                fsm[j] = pull(j, alpha, beta, inbox_white, inbox_n, ri, pulled_a, pulled_b, side, decision, obs_start,
+                              theta, p_c)
             else:  # CHECK
-                decide = False
-                if h == 0:
-                    decide = True
-                else:
-                    if obs_start[j] == 0:
-                        obs_start[j] = obs[j]
-                    if obs[j] - obs_start[j] >= h:
-                        decide = True
-                        obs_start[j] = 0
-                if decide:
-                    new_d = 0 if side[j] == SIDE_BLACK else 1
-                    decision[j] = new_d
-                    kd = ri[j, R_N_DEC]
-                    if kd < dec_cap:
-                        dec_step[j, kd] = t + 1
-                        dec_val[j, kd] = new_d
-                    ri[j, R_N_DEC] += 1
-                    if kd == 0:
-                        ri[j, R_FIRST] = new_d
-                        ri[j, R_FIRST_STEP] = t + 1
-                    ri[j, R_LAST_STEP] = t + 1
+                check(j, t, h, obs, obs_start, side, decision, ri, dec_step, dec_val, dec_cap)
                 fsm[j] = RW
             if new_cmd != cmd[j]:
                 cmd[j] = new_cmd
@@ -714,16 +668,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 sin_th[j] = math.sin(ths[j])
             clock[j] = t + 1
 
-    for i in range(n):
-        ri[i, R_FINAL] = decision[i]
-        for col in range(out_ri.shape[1]):
-            out_ri[i, col] = ri[i, col]
-        out_rf[i, F_X] = xs[i]
-        out_rf[i, F_Y] = ys[i]
-        out_rf[i, F_THETA] = ths[i]
-        out_rf[i, F_BELIEF] = betainc(pulled_a[i], pulled_b[i], theta)
-        out_rf[i, F_ALPHA] = alpha[i]
-        out_rf[i, F_BETA] = beta[i]
+    write_outputs(ri, decision, xs, ys, ths, pulled_a, pulled_b, alpha, beta, theta, out_ri, out_rf)
     msg_count[0] = 0
     return covered
 
