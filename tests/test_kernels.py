@@ -19,6 +19,10 @@ CASES = [
     ("20 robots in 1 m", OPT_U_PLUS, {"robot": {"n": 20}}),
     ("noise-free", EMPIRICAL, {"robot": {"sensor_noise_mm": 0.0}}),
     ("range, drops, latency 3", OPT_U_PLUS, {"comms": {"range_m": 0.3, "drop_prob": 0.3, "latency_steps": 3}}),
+    ("drops, colour flips (per-robot clocks)", OPT_U_PLUS,
+     {"comms": {"drop_prob": 0.3}, "arena": {"colour_flip_prob": 0.1}}),
+    ("one robot", OPT_U_MINUS, {"robot": {"n": 1}}),
+    ("two robots", EMPIRICAL, {"robot": {"n": 2}}),
 ]
 COMPARED = [c for c in range(K.N_RI) if c != K.R_STEPPED]
 
