@@ -27,7 +27,7 @@ from abm import rng
 from abm.betainc import betainc
 from abm.controller import (BACKWARD, FORWARD, LEFT, RIGHT, SIDE_BLACK, SIDE_NONE, SIDE_WHITE, STOP,  # noqa: F401
                             ca_command, ca_transition, credibility_side, front_below_d, front_clear)
-from abm.sensing import exact_reading_mm, noisy_reading_mm
+from abm.sensing import exact_reading_mm, noisy_reading_mm, wall_distance_m
 
 # FSM states (SPEC 4)
 RW, CA, PAUSE, OBS, SEND, PULL, CHECK = 0, 1, 2, 3, 4, 5, 6
@@ -221,16 +221,7 @@ def wall_reading_mm(layout, q, x, y, c, s, size_m, range_mm):
     oy = y + px * s + py * c
     ux = c * layout[q, 2] - s * layout[q, 3]
     uy = s * layout[q, 2] + c * layout[q, 3]
-    t = math.inf
-    if ux > 0.0:
-        t = min(t, (size_m - ox) / ux)
-    elif ux < 0.0:
-        t = min(t, -ox / ux)
-    if uy > 0.0:
-        t = min(t, (size_m - oy) / uy)
-    elif uy < 0.0:
-        t = min(t, -oy / uy)
-    return min(t * 1000.0, range_mm)
+    return min(wall_distance_m(ox, oy, ux, uy, size_m) * 1000.0, range_mm)
 
 
 @njit(cache=True)

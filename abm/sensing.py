@@ -45,8 +45,8 @@ def front_offset_m(layout: np.ndarray) -> float:
 
 
 @njit(cache=True)
-def ray_distance_m(ox, oy, ux, uy, size_m, xs, ys, self_index, radius_m):
-    """Distance along unit ray (ux, uy) from (ox, oy) to the first wall or other body (inf if none)."""
+def wall_distance_m(ox, oy, ux, uy, size_m):
+    """Distance along unit ray (ux, uy) from (ox, oy) inside the arena to the first wall."""
     t = math.inf
     if ux > 0.0:
         t = min(t, (size_m - ox) / ux)
@@ -56,6 +56,13 @@ def ray_distance_m(ox, oy, ux, uy, size_m, xs, ys, self_index, radius_m):
         t = min(t, (size_m - oy) / uy)
     elif uy < 0.0:
         t = min(t, -oy / uy)
+    return t
+
+
+@njit(cache=True)
+def ray_distance_m(ox, oy, ux, uy, size_m, xs, ys, self_index, radius_m):
+    """Distance along unit ray (ux, uy) from (ox, oy) to the first wall or other body (inf if none)."""
+    t = wall_distance_m(ox, oy, ux, uy, size_m)
     r2 = radius_m * radius_m
     for j in range(xs.shape[0]):
         if j == self_index:
