@@ -152,9 +152,9 @@ def _read(layout, k, i, x, y, c, s, xs, ys, phys, step_k):
 
 
 @njit(cache=True)
-def _cell_neighbours(i, cell, n_cells, head, nxt, xs, ys, nbx, nby, nbi):
+def _cell_neighbours(i, cell, n_cells, head, nxt, xs, ys, nbx, nby):
     """Current positions of the robots (other than i) in the 3 x 3 cells around `cell`, written into
-    nbx, nby (indices into nbi); returns how many."""
+    nbx, nby; returns how many."""
     m = 0
     cx = cell % n_cells
     cy = cell // n_cells
@@ -165,7 +165,6 @@ def _cell_neighbours(i, cell, n_cells, head, nxt, xs, ys, nbx, nby, nbi):
                 if j != i:
                     nbx[m] = xs[j]
                     nby[m] = ys[j]
-                    nbi[m] = j
                     m += 1
                 j = nxt[j]
     return m
@@ -186,32 +185,6 @@ def _centre_limit(k, x, y, vx, vy, size_m, radius_m, eps):
 
 
 @njit(cache=True)
-def _band_free_steps(k, x, y, c, s, vx, vy, layout, size_m, thr_m, eps):
-    """Largest j <= k such that at the first j forward steps from (x, y) every front sensor's wall
-    distance along its ray (linear in the step count) stays above thr_m; 0 if one is inside already."""
-    for q in range(4):
-        px = layout[q, 0]
-        py = layout[q, 1]
-        ox = x + px * c - py * s
-        oy = y + px * s + py * c
-        ux = c * layout[q, 2] - s * layout[q, 3]
-        uy = s * layout[q, 2] + c * layout[q, 3]
-        for axis in range(2):
-            u = ux if axis == 0 else uy
-            o = ox if axis == 0 else oy
-            v = vx if axis == 0 else vy
-            if u == 0.0:
-                continue
-            dist0 = (size_m - o) / u if u > 0.0 else -o / u
-            if dist0 - eps < thr_m:
-                return 0
-            rate = v / u  # distance along the ray lost per step
-            if rate > 0.0:
-                k = min(k, int((dist0 - eps - thr_m) / rate) + 1)
-    return max(k, 0)
-
-
-@njit(cache=True)
 def wall_reading_mm(layout, q, x, y, c, s, size_m, range_mm):
     """Sensor q's noise-free reading counting walls only: the same arithmetic as `exact_reading_mm`
     (equal to it whenever every other body is farther than this reading)."""
@@ -222,23 +195,6 @@ def wall_reading_mm(layout, q, x, y, c, s, size_m, range_mm):
     ux = c * layout[q, 2] - s * layout[q, 3]
     uy = s * layout[q, 2] + c * layout[q, 3]
     return min(wall_distance_m(ox, oy, ux, uy, size_m) * 1000.0, range_mm)
-
-
-@njit(cache=True)
-def front_below_d_walls(layout, x, y, c, s, size_m, range_mm, noise_mm, step_k, d, band):
-    """`front_below_d` with walls only, for a robot whose neighbours are out of reach."""
-    for q in range(4):
-        e = wall_reading_mm(layout, q, x, y, c, s, size_m, range_mm)
-        if e - band >= d:
-            continue
-        if e + band < d:
-            return True
-        if noise_mm > 0.0:
-            if noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, q), range_mm) < d:
-                return True
-        elif e < d:
-            return True
-    return False
 
 
 @njit(cache=True)
@@ -274,7 +230,8 @@ def _front_in_band(layout, x, y, c, s, size_m, thr_m):
 
 @njit(cache=True)
 def _triggers(layout, need, x, y, c, s, size_m, range_mm, noise_mm, step_k, d, band):
-    """`front_below_d_walls` restricted to the sensors in bit mask `need` (the others read >= d + band)."""
+    """`controller.front_below_d` on walls only, for the sensors in bit mask `need` (the others read
+    >= d + band; other robots are out of reach)."""
     for q in range(4):
         if need & (1 << q) == 0:
             continue
@@ -527,7 +484,6 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
     cell_of = np.zeros(n, np.int64)
     nbx = np.zeros(n)
     nby = np.zeros(n)
-    nbi = np.zeros(n, np.int64)
     # pose and motion segments
     xs = x0.copy()
     ys = y0.copy()
@@ -696,7 +652,7 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
             m_nb = 0
             self_i = i
             if use_cells and (fsm[i] == RW or fsm[i] == CA):
-                m_nb = _cell_neighbours(i, cell_of[i], n_cells, cell_head, cell_next, xs, ys, nbx, nby, nbi)
+                m_nb = _cell_neighbours(i, cell_of[i], n_cells, cell_head, cell_next, xs, ys, nbx, nby)
                 self_i = -1
                 sx = nbx[:m_nb]
                 sy = nby[:m_nb]
@@ -813,7 +769,7 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                     ny = seg_y[i] - k * seg_dy[i]
                 free = lo <= nx <= hi and lo <= ny <= hi
                 if free and use_cells:  # robots moved at most one step since the cells were built
-                    m_nb = _cell_neighbours(i, cell_of[i], n_cells, cell_head, cell_next, xs, ys, nbx, nby, nbi)
+                    m_nb = _cell_neighbours(i, cell_of[i], n_cells, cell_head, cell_next, xs, ys, nbx, nby)
                     for q in range(m_nb):
                         dx = nx - nbx[q]
                         dy = ny - nby[q]

@@ -81,6 +81,23 @@ def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_va
 
 
 @njit(cache=True)
+def _pose_at(i, t, ct, xs, ys, hx, hy, hmask, step_m):
+    """Robot i's position at the start of step t as far as it is known, and how far it may be from it:
+    from the history if its clock ct is past t, else its current position, one step length per step of lag."""
+    if ct > t:
+        return hx[i, t & hmask], hy[i, t & hmask], 0.0
+    return xs[i], ys[i], step_m * (t - ct)
+
+
+@njit(cache=True)
+def _is_member(i, members, m):
+    for q in range(m):
+        if members[q] == i:
+            return True
+    return False
+
+
+@njit(cache=True)
 def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, fwd, phase, pause_ctr, tau,
                          seg_x, seg_y, seg_dx, seg_dy, seg_k, hx, hy, hmask, noise_key, layout, size_m, radius_m,
                          step_m, range_mm, noise_mm, d_mm, band_mm, reach, members, mx, my):
@@ -103,21 +120,10 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
         a = members[head]
         head += 1
         for i in range(n):
-            known = False
-            for q in range(m):
-                if members[q] == i:
-                    known = True
-            if known:
+            if _is_member(i, members, m):
                 continue
             ct = clock[i]
-            if ct > t:
-                px = hx[i, t & hmask]
-                py = hy[i, t & hmask]
-                lag_m = 0.0
-            else:
-                px = xs[i]
-                py = ys[i]
-                lag_m = step_m * (t - ct)
+            px, py, lag_m = _pose_at(i, t, ct, xs, ys, hx, hy, hmask, step_m)
             dx = px - xs[a]
             dy = py - ys[a]
             if dx * dx + dy * dy < (reach + lag_m) * (reach + lag_m):
@@ -157,21 +163,10 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
     for q in range(m):
         a = members[q]
         for i in range(n):
-            known = False
-            for p in range(m):
-                if members[p] == i:
-                    known = True
-            if known:
+            if _is_member(i, members, m):
                 continue
             ct = clock[i]
-            if ct > t:
-                px = hx[i, t & hmask]
-                py = hy[i, t & hmask]
-                lag_m = 0.0
-            else:
-                px = xs[i]
-                py = ys[i]
-                lag_m = step_m * (t - ct)
+            px, py, lag_m = _pose_at(i, t, ct, xs, ys, hx, hy, hmask, step_m)
             dx = px - xs[a]
             dy = py - ys[a]
             gap = math.sqrt(dx * dx + dy * dy) - lag_m - reach
