@@ -364,25 +364,89 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             if t >= limit:
                 break
             st = fsm[j]
+            # the observation cycle in one go: the PAUSE steps (wheels stopped), OBS and SEND touch no sensor
+            # and no other robot; the PULL after them waits for the others
+            if st == PAUSE:
+                n_cyc = pause_ctr[j] + 3
+                if t + n_cyc <= limit:
+                    if cmd[j] != STOP:
+                        cmd[j] = STOP
+                        seg_x[j] = xs[j]
+                        seg_y[j] = ys[j]
+                        seg_th[j] = ths[j]
+                        seg_dx[j] = step_m * cos_th[j]
+                        seg_dy[j] = step_m * sin_th[j]
+                        seg_k[j] = 0
+                    for m in range(n_cyc):
+                        hx[j, (t + m) & hmask] = xs[j]
+                        hy[j, (t + m) & hmask] = ys[j]
+                    pause_ctr[j] = 0
+                    covered += observe(j, xs[j], ys[j], tile_m, n_tiles, white, flip_p, flip_key, ri, alpha, beta,
+                                       obs, last_colour, sampled)
+                    value = decision[j] if (feedback and decision[j] != -1) else last_colour[j]
+                    slot = (t + n_cyc - 1) & hmask
+                    e = b_cnt[slot]
+                    b_sender[slot, e] = j
+                    b_seq[slot, e] = ri[j, R_SENT]
+                    b_val[slot, e] = value
+                    b_cnt[slot] = e + 1
+                    ri[j, R_SENT] += 1
+                    fsm[j] = PULL
+                    ca_run[j] = 0
+                    phase[j] = (phase[j] + n_cyc) % tau
+                    clock[j] = t + n_cyc
+                    first = False
+                    continue
             # trivial stretches in closed form
             k = 0
+            blocked = False
             if st == PAUSE and cmd[j] == STOP:
                 k = pause_ctr[j]
             elif st == RW:
-                k = rw_window(cmd[j], fwd[j], turn[j], turn_cmd[j], phase[j], tau)
-                moving = fwd[j] > 0
-                blocked = False
+                # the walk segment that steps t, t + 1, ... continue (or start: a new wheel command takes effect
+                # at step t, from the current pose, exactly as the step itself would set it), up to and including
+                # the step that redraws the counters (the command is unchanged that step) and the observation tick
+                c_seg = cmd[j]
+                f_j = fwd[j]
+                tr_j = turn[j]
+                k_seg = 0
+                if f_j > 0:
+                    c_seg = FORWARD
+                    k_seg = f_j + 1 if tr_j == 0 else f_j
+                elif tr_j > 0:
+                    c_seg = turn_cmd[j]
+                    k_seg = tr_j + 1
+                elif c_seg == FORWARD or c_seg == LEFT or c_seg == RIGHT:
+                    k_seg = 1
+                new_seg = c_seg != cmd[j]
+                if new_seg:
+                    sx = xs[j]
+                    sy = ys[j]
+                    sth = ths[j]
+                    sdx = step_m * cos_th[j]
+                    sdy = step_m * sin_th[j]
+                    sk = 0
+                else:
+                    sx = seg_x[j]
+                    sy = seg_y[j]
+                    sth = seg_th[j]
+                    sdx = seg_dx[j]
+                    sdy = seg_dy[j]
+                    sk = seg_k[j]
+                to_tick = (tau - phase[j]) % tau  # the observation tick is step t + to_tick
+                k = min(k_seg, to_tick + 1)
+                moving = c_seg == FORWARD
                 if moving:
                     # a forward move that would leave the arena does not happen, now or at any later step of
                     # the segment (the target pose stays the same): the robot stands still
-                    kk = seg_k[j] + 1
-                    nx = seg_x[j] + kk * seg_dx[j]
-                    ny = seg_y[j] + kk * seg_dy[j]
+                    kk = sk + 1
+                    nx = sx + kk * sdx
+                    ny = sy + kk * sdy
                     if not (lo <= nx <= hi and lo <= ny <= hi):
                         blocked = True
                         moving = False
                     else:
-                        k = _centre_limit(k, xs[j], ys[j], seg_dx[j], seg_dy[j], size_m, radius_m, eps)
+                        k = _centre_limit(k, xs[j], ys[j], sdx, sdy, size_m, radius_m, eps)
                 k = min(k, limit - t)
                 if k > 0:
                     for i in range(n):
@@ -418,40 +482,66 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                             break
                         k = min(k, int(gap / closing) + 1)
                     if k > 0:
-                        k = wall_trivial_steps(k, moving, blocked, xs[j], ys[j], cos_th[j], sin_th[j], seg_dx[j], seg_dy[j],
-                                               cmd[j], layout, size_m, step_m, thr_m, clear_m, seg_x[j], seg_y[j],
-                                               seg_th[j], seg_k[j], dtheta, noise_key[j], t, d_mm, noise_mm,
-                                               band_mm, range_mm, can_skip)
+                        k = wall_trivial_steps(k, moving, blocked, xs[j], ys[j], cos_th[j], sin_th[j], sdx, sdy,
+                                               c_seg, layout, size_m, step_m, thr_m, clear_m, sx, sy, sth, sk, dtheta,
+                                               noise_key[j], t, d_mm, noise_mm, band_mm, range_mm, can_skip)
+                if k > 0 and new_seg:
+                    cmd[j] = c_seg
+                    seg_x[j] = sx
+                    seg_y[j] = sy
+                    seg_th[j] = sth
+                    seg_dx[j] = sdx
+                    seg_dy[j] = sdy
+                    seg_k[j] = 0
             k = min(k, limit - t)
             if k > 0:
-                if st == RW and cmd[j] == FORWARD and blocked:
-                    for m in range(k):
-                        hx[j, (t + m) & hmask] = xs[j]
-                        hy[j, (t + m) & hmask] = ys[j]
-                    fwd[j] -= k
-                elif st == RW and cmd[j] == FORWARD:
-                    for m in range(k):
-                        hx[j, (t + m) & hmask] = seg_x[j] + (seg_k[j] + m) * seg_dx[j]
-                        hy[j, (t + m) & hmask] = seg_y[j] + (seg_k[j] + m) * seg_dy[j]
-                    seg_k[j] += k
-                    fwd[j] -= k
-                    xs[j] = seg_x[j] + seg_k[j] * seg_dx[j]
-                    ys[j] = seg_y[j] + seg_k[j] * seg_dy[j]
-                else:
-                    for m in range(k):
-                        hx[j, (t + m) & hmask] = xs[j]
-                        hy[j, (t + m) & hmask] = ys[j]
-                    if st == RW:
+                if st == RW:
+                    if cmd[j] == FORWARD and blocked:
+                        for m in range(k):
+                            hx[j, (t + m) & hmask] = xs[j]
+                            hy[j, (t + m) & hmask] = ys[j]
+                    elif cmd[j] == FORWARD:
+                        for m in range(k):
+                            hx[j, (t + m) & hmask] = seg_x[j] + (seg_k[j] + m) * seg_dx[j]
+                            hy[j, (t + m) & hmask] = seg_y[j] + (seg_k[j] + m) * seg_dy[j]
                         seg_k[j] += k
-                        turn[j] -= k
+                        xs[j] = seg_x[j] + seg_k[j] * seg_dx[j]
+                        ys[j] = seg_y[j] + seg_k[j] * seg_dy[j]
+                    else:
+                        for m in range(k):
+                            hx[j, (t + m) & hmask] = xs[j]
+                            hy[j, (t + m) & hmask] = ys[j]
+                        seg_k[j] += k
                         if cmd[j] == LEFT:
                             ths[j] = seg_th[j] + seg_k[j] * dtheta
                         else:
                             ths[j] = seg_th[j] - seg_k[j] * dtheta
                         cos_th[j] = math.cos(ths[j])
                         sin_th[j] = math.sin(ths[j])
+                    # the walk counters: the segment's steps, then (if reached) the step that redraws them
+                    if fwd[j] > 0:
+                        used = min(k, fwd[j])
+                        fwd[j] -= used
                     else:
-                        pause_ctr[j] -= k
+                        used = min(k, turn[j])
+                        turn[j] -= used
+                    if k > used:
+                        c3 = uint64(3 * draws[j])
+                        fwd[j] = int(rng.uniform01(rng.mix(walk_key[j], c3)) * s_max)
+                        turn[j] = int(rng.uniform01(rng.mix(walk_key[j], c3 + uint64(1))) * turn_max)
+                        if rng.uniform01(rng.mix(walk_key[j], c3 + uint64(2))) < 0.5:
+                            turn_cmd[j] = LEFT
+                        else:
+                            turn_cmd[j] = RIGHT
+                        draws[j] += 1
+                    if phase[j] == 0 or k > tau - phase[j]:  # the last step was the observation tick
+                        fsm[j] = PAUSE
+                        pause_ctr[j] = pause_steps
+                else:
+                    for m in range(k):
+                        hx[j, (t + m) & hmask] = xs[j]
+                        hy[j, (t + m) & hmask] = ys[j]
+                    pause_ctr[j] -= k
                 ca_run[j] = 0
                 phase[j] = (phase[j] + k) % tau
                 clock[j] = t + k
