@@ -9,6 +9,9 @@ Credibility (`credibility_side`): the decision needs only whether p = I_theta(a,
 falls below 1 - p_c. Beta(a, b) is sub-Gaussian with variance proxy <= 1/(4 (a + b + 1))
 (Marchal & Arbel 2017), so P(X < theta) <= exp(-2 (a + b) (mu - theta)^2) for mu > theta (we use
 a + b, a weaker bound); where that bound is far below 1 - p_c, the continued fraction is skipped.
+
+The sensor queries take the other bodies as (xs, ys, n_bodies) and are built with `_nrt=False`
+(no reference counting on their arrays: see abm.kernel).
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ STOP, FORWARD, BACKWARD, LEFT, RIGHT = 0, 1, 2, 3, 4
 SIDE_NONE, SIDE_BLACK, SIDE_WHITE = -1, 0, 1  # credible: p > p_c (black) / 1 - p > p_c (white)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def ca_command(r, d):
     """Collision-avoidance rule of SPEC 4 on readings r[0..9]: the first rule that applies."""
     if (r[0] < d and r[1] < d) or (r[2] < d and r[3] < d):
@@ -64,13 +67,13 @@ def credibility_side(a, b, theta, p_c):
     return SIDE_NONE
 
 
-@njit(cache=True)
-def front_clear(i, x, y, xs, ys, size_m, clear_m, clear_robot2):
+@njit(cache=True, _nrt=False)
+def front_clear(i, x, y, xs, ys, n_bodies, size_m, clear_m, clear_robot2):
     """True if robot i's centre is farther than clear_m from every wall and its squared distance to
     every other centre exceeds clear_robot2: then no front sensor can read below d."""
     if x < clear_m or y < clear_m or size_m - x < clear_m or size_m - y < clear_m:
         return False
-    for j in range(xs.shape[0]):
+    for j in range(n_bodies):
         if j != i:
             dx = x - xs[j]
             dy = y - ys[j]
@@ -79,11 +82,11 @@ def front_clear(i, x, y, xs, ys, size_m, clear_m, clear_robot2):
     return True
 
 
-@njit(cache=True)
-def front_below_d(L, i, x, y, c, s, xs, ys, size_m, radius_m, range_mm, noise_mm, step_k, d, band):
+@njit(cache=True, _nrt=False)
+def front_below_d(L, i, x, y, c, s, xs, ys, n_bodies, size_m, radius_m, range_mm, noise_mm, step_k, d, band):
     """RW's trigger: does any of sensors 0..3 read < d? Noise only where it can change the answer."""
     for k in range(4):
-        e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, i, radius_m, range_mm)
+        e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, n_bodies, i, radius_m, range_mm)
         if e - band >= d:
             continue
         if e + band < d:
@@ -95,16 +98,16 @@ def front_below_d(L, i, x, y, c, s, xs, ys, size_m, radius_m, range_mm, noise_mm
     return False
 
 
-@njit(cache=True)
-def ca_transition(L, i, x, y, c, s, xs, ys, size_m, radius_m, range_mm, noise_mm, step_k, d, readings):
+@njit(cache=True, _nrt=False)
+def ca_transition(L, i, x, y, c, s, xs, ys, n_bodies, size_m, radius_m, range_mm, noise_mm, step_k, d, readings):
     """CA's step: -1 to go back to RW (all of sensors 0..3 read > d), else `ca_command` on the ten
     noisy readings (written into `readings`). Sensors 4..9 are read only when the robot stays in CA."""
     for k in range(4):
-        e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, i, radius_m, range_mm)
+        e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, n_bodies, i, radius_m, range_mm)
         readings[k] = e if noise_mm == 0.0 else noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, k), range_mm)
     if readings[0] > d and readings[1] > d and readings[2] > d and readings[3] > d:
         return -1
     for k in range(4, L.shape[0]):
-        e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, i, radius_m, range_mm)
+        e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, n_bodies, i, radius_m, range_mm)
         readings[k] = e if noise_mm == 0.0 else noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, k), range_mm)
     return ca_command(readings, d)

@@ -14,6 +14,12 @@ no stream. The plain-Python reference in tests/reference.py steps every sensor e
 the two must agree exactly.
 
 Arrays, not config objects, cross this boundary; index constants below name their columns.
+
+Reference counting: numba increments and decrements (atomically) the reference count of every array
+a compiled function receives and of every slice or alias it makes. In the per-step paths that was
+26 % of the event kernel's time (perf), so helpers that only read or write existing arrays are
+compiled with `_nrt=False` (numba's flag for code without its runtime: no counting; they allocate
+nothing), and bodies are passed as (xs, ys, count), never as slices.
 """
 
 from __future__ import annotations
@@ -61,11 +67,11 @@ N_M = 5
 
 
 # ---------------------------------------------------------------- FSM transitions shared by the kernels
-# (the rare states, inlined; the per-step paths stay written out in each kernel: factoring them into
-# inlined helpers was measured 40 % slower for the stepped kernel)
+# (the rare states, as calls without reference counting; the per-step paths stay written out in each
+# kernel: factoring them into inlined helpers was measured 40 % slower for the stepped kernel)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False)
 def observe(i, x, y, tile_m, n_tiles, white, flip_p, flip_key, ri, alpha, beta, obs, last_colour, sampled):
     """OBS: the colour under the centre (flipped with flip_p) enters the posterior; 1 if the tile is new."""
     ix = min(max(int(x / tile_m), 0), n_tiles - 1)
@@ -85,7 +91,7 @@ def observe(i, x, y, tile_m, n_tiles, white, flip_p, flip_key, ri, alpha, beta, 
     return 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False)
 def pull(i, alpha, beta, inbox_white, inbox_n, ri, pulled_a, pulled_b, side, decision, obs_start, theta, p_c):
     """PULL: consume the inbox, test credibility; the next state (CHECK or RW)."""
     alpha[i] += inbox_white[i]
@@ -103,7 +109,7 @@ def pull(i, alpha, beta, inbox_white, inbox_n, ri, pulled_a, pulled_b, side, dec
     return RW
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False)
 def check(i, t, h, obs, obs_start, side, decision, ri, dec_step, dec_val, dec_cap):
     """CHECK: decide now (h = 0) or after h more own observations; log the decision at t + 1."""
     decide = False
@@ -145,13 +151,13 @@ def write_outputs(ri, decision, xs, ys, ths, pulled_a, pulled_b, alpha, beta, th
 
 @njit(cache=True)
 def _read(layout, k, i, x, y, c, s, xs, ys, phys, step_k):
-    e = exact_reading_mm(layout, k, x, y, c, s, phys[P_SIZE], xs, ys, i, phys[P_RADIUS], phys[P_RANGE_MM])
+    e = exact_reading_mm(layout, k, x, y, c, s, phys[P_SIZE], xs, ys, xs.shape[0], i, phys[P_RADIUS], phys[P_RANGE_MM])
     if phys[P_NOISE_MM] == 0.0:
         return e
     return noisy_reading_mm(e, phys[P_NOISE_MM], rng.sensor_normal(step_k, k), phys[P_RANGE_MM])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _cell_neighbours(i, cell, n_cells, head, nxt, xs, ys, nbx, nby):
     """Current positions of the robots (other than i) in the 3 x 3 cells around `cell`, written into
     nbx, nby; returns how many."""
@@ -184,7 +190,7 @@ def _centre_limit(k, x, y, vx, vy, size_m, radius_m, eps):
     return max(k, 0)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def wall_reading_mm(layout, q, x, y, c, s, size_m, range_mm):
     """Sensor q's noise-free reading counting walls only: the same arithmetic as `exact_reading_mm`
     (equal to it whenever every other body is farther than this reading)."""
@@ -211,7 +217,7 @@ def rw_window(cmd_i, fwd_i, turn_i, turn_cmd_i, phase_i, tau):
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _front_in_band(layout, x, y, c, s, size_m, thr_m):
     """Bit mask of the front sensors whose wall distance along the ray is below thr_m at pose (x, y, c, s)."""
     need = 0
@@ -228,7 +234,24 @@ def _front_in_band(layout, x, y, c, s, size_m, thr_m):
     return need
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
+def _front_wall_margin(layout, x, y, c, s, size_m, thr_m):
+    """Smallest margin, over the four front sensors and the four walls, of (distance from the sensor's
+    origin to the wall) - thr_m * (the ray's component towards it): negative iff some front sensor's
+    wall distance along its ray is below thr_m (the `_front_in_band` test)."""
+    g = math.inf
+    for q in range(4):
+        px = layout[q, 0]
+        py = layout[q, 1]
+        ox = x + px * c - py * s
+        oy = y + px * s + py * c
+        ux = c * layout[q, 2] - s * layout[q, 3]
+        uy = s * layout[q, 2] + c * layout[q, 3]
+        g = min(g, min(min((size_m - ox) - thr_m * ux, ox + thr_m * ux), min((size_m - oy) - thr_m * uy, oy + thr_m * uy)))
+    return g
+
+
+@njit(cache=True, _nrt=False)
 def _triggers(layout, need, x, y, c, s, size_m, range_mm, noise_mm, step_k, d, band):
     """`controller.front_below_d` on walls only, for the sensors in bit mask `need` (the others read
     >= d + band; other robots are out of reach)."""
@@ -248,7 +271,7 @@ def _triggers(layout, need, x, y, c, s, size_m, range_mm, noise_mm, step_k, d, b
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def front_body_gap_m(lx, ly, layout, thr_m):
     """Distance from a point (robot frame: x forward, y left) to the nearest of the four front sensor
     rays cut at thr_m: a body of radius r centred farther than r + this cannot make a front sensor
@@ -266,7 +289,7 @@ def front_body_gap_m(lx, ly, layout, thr_m):
     return g
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
                        seg_x_i, seg_y_i, seg_th_i, seg_k_i, dtheta, noise_key_i, t_first, d_mm, noise_mm, band_mm,
                        range_mm, can_skip):
@@ -277,9 +300,10 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
     steps where all are above the noise band (d + bound) are skipped in closed form; at a step inside
     the band only the sensors in it are read, exactly (walls only, the same arithmetic as the stepped
     kernel) with their counter-based noise. A forward segment blocked by a wall stands still: its
-    in-band sensors are read at every step. Spins near a wall: a cheap rotation recurrence filters the
-    steps, and only those whose sensors may be inside the band are read exactly. The linear and
-    recurrence values only select what to read, with a margin far above their rounding error."""
+    in-band sensors are read at every step. Spins near a wall: each sensor's margin to each wall changes
+    by at most (origin offset + thr) * dtheta per step, so steps are jumped while all margins stay
+    positive, and only steps whose sensors may be inside the band are read exactly. The linear values
+    and margins only select what to read, with a margin far above their rounding error."""
     eps = 1e-9
     if not can_skip:
         # d + noise bound exceeds the range: an empty reading (range + noise) may read < d, so every
@@ -353,32 +377,62 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
             if need == 0:
                 m += jump
                 continue
-            xm = seg_x_i + (seg_k_i + m) * vx
-            ym = seg_y_i + (seg_k_i + m) * vy
-            if _triggers(layout, need, xm, ym, c, s, size_m, range_mm, noise_mm,
-                         rng.step_key(noise_key_i, t_first + m), d_mm, band_mm):
-                return m
+            # a step inside the band: does an in-band sensor read < d? The linear wall distance decides
+            # unless the noisy reading lies within 1e-6 mm of d (its error is below 1e-10 mm); there the
+            # exact reading (the stepped kernel's arithmetic) does
+            step_k = rng.step_key(noise_key_i, t_first + m)
+            for q in range(4):
+                if need & (1 << q) == 0:
+                    continue
+                if q == 0:
+                    da, ra, db, rb = d00, r00, d01, r01
+                elif q == 1:
+                    da, ra, db, rb = d10, r10, d11, r11
+                elif q == 2:
+                    da, ra, db, rb = d20, r20, d21, r21
+                else:
+                    da, ra, db, rb = d30, r30, d31, r31
+                z = rng.sensor_normal(step_k, q) if noise_mm > 0.0 else 0.0
+                r_lin = noisy_reading_mm(min(min(da - m * ra, db - m * rb) * 1000.0, range_mm), noise_mm, z, range_mm)
+                if r_lin >= d_mm + 1e-6:
+                    continue
+                if r_lin < d_mm - 1e-6:
+                    return m
+                xm = seg_x_i + (seg_k_i + m) * vx
+                ym = seg_y_i + (seg_k_i + m) * vy
+                if noisy_reading_mm(wall_reading_mm(layout, q, xm, ym, c, s, size_m, range_mm), noise_mm, z,
+                                    range_mm) < d_mm:
+                    return m
             m += 1
         return k
-    sign = 1.0 if cmd_i == LEFT else -1.0
-    cd = math.cos(dtheta)
-    sd = sign * math.sin(dtheta)
+    # spin: the margin of a sensor to a wall (distance to it minus thr along the ray; < 0 in the band)
+    # changes per step by at most (origin offset + thr) * dtheta, so steps are jumped while every margin
+    # stays positive; steps that may be in the band are read exactly
+    thr_s = thr_m + 1e-7
+    off = 0.0
+    for q in range(4):
+        off = max(off, math.sqrt(layout[q, 0] * layout[q, 0] + layout[q, 1] * layout[q, 1]))
+    rate = (off + thr_s) * dtheta * (1.0 + 1e-6) + 1e-12
     ca = c
     sa = s
-    thr_s = thr_m + 1e-7
     while m < k:
-        need = _front_in_band(layout, x, y, ca, sa, size_m, thr_s)
-        if need != 0:
-            th = seg_th_i + (seg_k_i + m) * dtheta if cmd_i == LEFT else seg_th_i - (seg_k_i + m) * dtheta
-            if _triggers(layout, need, x, y, math.cos(th), math.sin(th), size_m, range_mm, noise_mm,
-                         rng.step_key(noise_key_i, t_first + m), d_mm, band_mm):
+        margin = _front_wall_margin(layout, x, y, ca, sa, size_m, thr_s)
+        if margin >= 0.0:
+            m += int(margin / rate) + 1
+        else:
+            need = _front_in_band(layout, x, y, ca, sa, size_m, thr_s)
+            if need != 0 and _triggers(layout, need, x, y, ca, sa, size_m, range_mm, noise_mm,
+                                       rng.step_key(noise_key_i, t_first + m), d_mm, band_mm):
                 return m
-        ca, sa = ca * cd - sa * sd, sa * cd + ca * sd
-        m += 1
+            m += 1
+        if m < k:  # the heading at step m, exactly as the stepped kernel has it
+            th = seg_th_i + (seg_k_i + m) * dtheta if cmd_i == LEFT else seg_th_i - (seg_k_i + m) * dtheta
+            ca = math.cos(th)
+            sa = math.sin(th)
     return k
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def trivial_steps(i, st, cmd_i, fwd_i, turn_i, turn_cmd_i, pause_i, phase_i, tau, c, s, vx, vy, xs, ys,
                   layout, size_m, radius_m, step_m, thr_m, clear_m, can_skip,
                   seg_x_i, seg_y_i, seg_th_i, seg_k_i, dtheta, noise_key_i, t_first, d_mm, noise_mm, band_mm,
@@ -633,6 +687,10 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
             if not any_active:
                 continue  # a sample-only stop
 
+        if not use_cells:  # every robot senses every other: the start-of-step positions, self index i
+            for i in range(n):
+                nbx[i] = xs[i]
+                nby[i] = ys[i]
         if use_cells:
             for i in range(n):
                 cell_head[cell_of[i]] = -1
@@ -654,11 +712,8 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
             if use_cells and (fsm[i] == RW or fsm[i] == CA):
                 m_nb = _cell_neighbours(i, cell_of[i], n_cells, cell_head, cell_next, xs, ys, nbx, nby)
                 self_i = -1
-                sx = nbx[:m_nb]
-                sy = nby[:m_nb]
             else:
-                sx = xs[:n]
-                sy = ys[:n]
+                m_nb = n  # nbx, nby hold every start-of-step position
             st = fsm[i]
             if st == CA:
                 ca_run[i] += 1
@@ -670,8 +725,8 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
             new_cmd = cmd[i]
             if st == RW:
                 near = False
-                if not (can_skip and front_clear(self_i, xs[i], ys[i], sx, sy, size_m, clear_m, clear_robot2)):
-                    near = front_below_d(layout, self_i, xs[i], ys[i], cos_th[i], sin_th[i], sx, sy, size_m,
+                if not (can_skip and front_clear(self_i, xs[i], ys[i], nbx, nby, m_nb, size_m, clear_m, clear_robot2)):
+                    near = front_below_d(layout, self_i, xs[i], ys[i], cos_th[i], sin_th[i], nbx, nby, m_nb, size_m,
                                          radius_m, range_mm, noise_mm, rng.step_key(noise_key[i], t), d_mm, band_mm)
                 if near:
                     fsm[i] = CA
@@ -695,7 +750,7 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                             turn_cmd[i] = RIGHT
                         draws[i] += 1
             elif st == CA:
-                act = ca_transition(layout, self_i, xs[i], ys[i], cos_th[i], sin_th[i], sx, sy, size_m, radius_m,
+                act = ca_transition(layout, self_i, xs[i], ys[i], cos_th[i], sin_th[i], nbx, nby, m_nb, size_m, radius_m,
                                     range_mm, noise_mm, rng.step_key(noise_key[i], t), d_mm, readings)
                 if act < 0:
                     fsm[i] = RW

@@ -53,7 +53,7 @@ def history_length(n):
     return 4096 if n <= 64 else 1024
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key, drop_p,
                  inbox_white, inbox_n, ri):
     """Sends of steps absorbed .. upto - 1 (complete: every robot is past them) enter every other
@@ -80,7 +80,7 @@ def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_va
     return absorbed
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _pose_at(i, t, ct, xs, ys, hx, hy, hmask, step_m):
     """Robot i's position at the start of step t as far as it is known, and how far it may be from it:
     from the history if its clock ct is past t, else its current position, one step length per step of lag."""
@@ -89,7 +89,7 @@ def _pose_at(i, t, ct, xs, ys, hx, hy, hmask, step_m):
     return xs[i], ys[i], step_m * (t - ct)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _is_member(i, members, m):
     for q in range(m):
         if members[q] == i:
@@ -97,7 +97,7 @@ def _is_member(i, members, m):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, fwd, phase, pause_ctr, tau,
                          seg_x, seg_y, seg_dx, seg_dy, seg_k, hx, hy, hmask, noise_key, layout, size_m, radius_m,
                          step_m, range_mm, noise_mm, d_mm, band_mm, reach, members, mx, my):
@@ -178,7 +178,7 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
         if fsm[i] != RW:
             continue
         for sn in range(4):
-            e = exact_reading_mm(layout, sn, xs[i], ys[i], cos_th[i], sin_th[i], size_m, mx[:m], my[:m], q,
+            e = exact_reading_mm(layout, sn, xs[i], ys[i], cos_th[i], sin_th[i], size_m, mx, my, m, q,
                                  radius_m, range_mm)
             if e - band_mm >= d_mm:
                 continue
@@ -634,8 +634,6 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     raise RuntimeError("the lowest-clock robot could not step (scheduler invariant)")
                 break
             first = False
-            nx_ = nbx[:m_nb]
-            ny_ = nby[:m_nb]
             hx[j, t & hmask] = xs[j]
             hy[j, t & hmask] = ys[j]
 
@@ -650,8 +648,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             new_cmd = cmd[j]
             if st == RW:
                 near = False
-                if not (can_skip and front_clear(-1, xs[j], ys[j], nx_, ny_, size_m, clear_m, clear_robot2)):
-                    near = front_below_d(layout, -1, xs[j], ys[j], cos_th[j], sin_th[j], nx_, ny_, size_m, radius_m,
+                if not (can_skip and front_clear(-1, xs[j], ys[j], nbx, nby, m_nb, size_m, clear_m, clear_robot2)):
+                    near = front_below_d(layout, -1, xs[j], ys[j], cos_th[j], sin_th[j], nbx, nby, m_nb, size_m, radius_m,
                                          range_mm, noise_mm, rng.step_key(noise_key[j], t), d_mm, band_mm)
                 if near:
                     fsm[j] = CA
@@ -675,7 +673,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                             turn_cmd[j] = RIGHT
                         draws[j] += 1
             elif st == CA:
-                act = ca_transition(layout, -1, xs[j], ys[j], cos_th[j], sin_th[j], nx_, ny_, size_m, radius_m,
+                act = ca_transition(layout, -1, xs[j], ys[j], cos_th[j], sin_th[j], nbx, nby, m_nb, size_m, radius_m,
                                     range_mm, noise_mm, rng.step_key(noise_key[j], t), d_mm, readings)
                 if act < 0:
                     fsm[j] = RW

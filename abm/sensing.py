@@ -3,6 +3,8 @@
 A ray from a sensor origin hits the first of: the four inner wall faces x=0, x=L, y=0, y=L, or the
 body circle of another robot. The reading is that distance in mm, capped at the sensor range.
 `ray_distance_m` is numba-compiled; `.py_func` is its plain-Python reference.
+The compiled helpers take the other bodies as (xs, ys, n_bodies) and are built with `_nrt=False`
+(no reference counting on their arrays: see abm.kernel).
 """
 
 from __future__ import annotations
@@ -59,12 +61,13 @@ def wall_distance_m(ox, oy, ux, uy, size_m):
     return t
 
 
-@njit(cache=True)
-def ray_distance_m(ox, oy, ux, uy, size_m, xs, ys, self_index, radius_m):
-    """Distance along unit ray (ux, uy) from (ox, oy) to the first wall or other body (inf if none)."""
+@njit(cache=True, _nrt=False)
+def ray_distance_m(ox, oy, ux, uy, size_m, xs, ys, n_bodies, self_index, radius_m):
+    """Distance along unit ray (ux, uy) from (ox, oy) to the first wall or other body (inf if none); the
+    bodies are xs[:n_bodies], ys[:n_bodies] (a count, not a slice: a slice costs reference counting)."""
     t = wall_distance_m(ox, oy, ux, uy, size_m)
     r2 = radius_m * radius_m
-    for j in range(xs.shape[0]):
+    for j in range(n_bodies):
         if j == self_index:
             continue
         dx = ox - xs[j]
@@ -84,8 +87,8 @@ def ray_distance_m(ox, oy, ux, uy, size_m, xs, ys, self_index, radius_m):
     return t
 
 
-@njit(cache=True)
-def exact_reading_mm(layout, k, x, y, cos_th, sin_th, size_m, xs, ys, self_index, radius_m, range_mm):
+@njit(cache=True, _nrt=False)
+def exact_reading_mm(layout, k, x, y, cos_th, sin_th, size_m, xs, ys, n_bodies, self_index, radius_m, range_mm):
     """Noise-free reading of sensor k of a robot at (x, y) with heading (cos_th, sin_th)."""
     px = layout[k, 0]
     py = layout[k, 1]
@@ -93,7 +96,7 @@ def exact_reading_mm(layout, k, x, y, cos_th, sin_th, size_m, xs, ys, self_index
     oy = y + px * sin_th + py * cos_th
     ux = cos_th * layout[k, 2] - sin_th * layout[k, 3]
     uy = sin_th * layout[k, 2] + cos_th * layout[k, 3]
-    t = ray_distance_m(ox, oy, ux, uy, size_m, xs, ys, self_index, radius_m)
+    t = ray_distance_m(ox, oy, ux, uy, size_m, xs, ys, n_bodies, self_index, radius_m)
     return min(t * 1000.0, range_mm)
 
 

@@ -99,7 +99,8 @@ class ReferenceRun:
             oy = r.y + px * s + py * c
             ux = c * ch - s * sh
             uy = s * ch + c * sh
-            t = ray_distance_m.py_func(ox, oy, ux, uy, self.sc.arena.size_m, xs, ys, r.index, self.sc.robot.radius_m)
+            t = ray_distance_m.py_func(ox, oy, ux, uy, self.sc.arena.size_m, xs, ys, len(xs), r.index,
+                                           self.sc.robot.radius_m)
             exact = min(t * 1000.0, rng_mm)
             if noise == 0.0:
                 out.append(exact)

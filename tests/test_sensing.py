@@ -12,7 +12,7 @@ FAR = np.array([10.0]), np.array([10.0])  # another robot far outside the arena
 def read(k, x, y, th, xs=None, ys=None, self_index=0):
     if xs is None:
         xs, ys = np.array([x]), np.array([y])
-    return exact_reading_mm(sensor_layout(), k, x, y, math.cos(th), math.sin(th), L, xs, ys, self_index, R, RANGE)
+    return exact_reading_mm(sensor_layout(), k, x, y, math.cos(th), math.sin(th), L, xs, ys, len(xs), self_index, R, RANGE)
 
 
 def test_layout_matches_spec_table():
@@ -61,4 +61,4 @@ def test_robot_ahead():
 def test_nothing_in_range_reads_range():
     assert read(0, 0.5, 0.5, 0.0) == 150.0
     assert read(4, 0.5, 0.5, 1.0) == 150.0
-    assert ray_distance_m(0.5, 0.5, 1.0, 0.0, L, *FAR, -1, R) == pytest.approx(0.5)
+    assert ray_distance_m(0.5, 0.5, 1.0, 0.0, L, *FAR, len(FAR[0]), -1, R) == pytest.approx(0.5)
