@@ -5,10 +5,11 @@ A noisy reading is clip(exact + noise_mm * z, 0, range) with |z| <= Z_MAX (abm.r
 d, where the noise can change the answer. (Lazily noising CA's ten readings was measured slower
 than reading them all, so CA reads all ten.)
 
-Credibility (`credibility_side`): the decision needs only whether p = I_theta(a, b) exceeds p_c or
-falls below 1 - p_c. Beta(a, b) is sub-Gaussian with variance proxy <= 1/(4 (a + b + 1))
-(Marchal & Arbel 2017), so P(X < theta) <= exp(-2 (a + b) (mu - theta)^2) for mu > theta (we use
-a + b, a weaker bound); where that bound is far below 1 - p_c, the continued fraction is skipped.
+Credibility (`credible_change`): a PULL needs only whether p = I_theta(a, b) exceeds p_c or falls
+below 1 - p_c, and only on the side that would change the robot's decision. Beta(a, b) is
+sub-Gaussian with variance proxy <= 1/(4 (a + b + 1)) (Marchal & Arbel 2017), so the tail beyond
+theta on the far side from the mean mu is <= exp(-2 (a + b) (mu - theta)^2) (we use a + b, a weaker
+bound); where that bound settles every side in question, the continued fraction is skipped.
 
 The sensor queries take the other bodies as (xs, ys, n_bodies) and are built with `_nrt=False`
 (no reference counting on their arrays: see abm.kernel).
@@ -47,23 +48,38 @@ def ca_command(r, d):
 
 
 @njit(cache=True)
-def credibility_side(a, b, theta, p_c):
-    """SIDE_BLACK if I_theta(a, b) > p_c, SIDE_WHITE if 1 - I_theta(a, b) > p_c, else SIDE_NONE."""
+def credible_change(a, b, theta, p_c, decision):
+    """The side a PULL acts on for a robot whose decision is `decision` (-1 none, 0 black, 1 white):
+    SIDE_BLACK or SIDE_WHITE where that side is credible and a change, else SIDE_NONE. Equal to
+    `credibility_side` filtered by the change rule of SPEC 4, but only the sides that would be a
+    change are tested, so the sub-Gaussian bound settles most cases of a robot that has decided
+    (its one question: is the other side credible?) without the continued fraction."""
+    want_black = decision != 0
+    want_white = decision != 1
     if a == 0.0 and b == 0.0:
         return SIDE_NONE
     if b == 0.0:
-        return SIDE_WHITE  # p = 0
+        return SIDE_WHITE if want_white else SIDE_NONE  # p = 0
     if a == 0.0:
-        return SIDE_BLACK  # p = 1
-    mu = a / (a + b)
-    gap = mu - theta
-    if math.exp(-2.0 * (a + b) * gap * gap) < 0.5 * (1.0 - p_c):
-        return SIDE_WHITE if gap > 0.0 else SIDE_BLACK
+        return SIDE_BLACK if want_black else SIDE_NONE  # p = 1
+    gap = a / (a + b) - theta
+    if gap != 0.0:
+        # the tail beyond theta, on the far side from the mean, is at most `bound`
+        bound = math.exp(-2.0 * (a + b) * gap * gap)
+        near_certain = bound < 0.5 * (1.0 - p_c)  # that tail is below 1 - p_c: the mean's side is credible
+        far_impossible = bound < p_c - 1e-9  # that tail cannot exceed p_c: the far side is not credible
+        near = SIDE_WHITE if gap > 0.0 else SIDE_BLACK  # the side of the mean
+        want_near = want_white if gap > 0.0 else want_black
+        want_far = want_black if gap > 0.0 else want_white
+        if want_near and near_certain:
+            return near
+        if (not want_near or near_certain) and (not want_far or far_impossible):
+            return SIDE_NONE
     p = betainc(a, b, theta)
     if p > p_c:
-        return SIDE_BLACK
+        return SIDE_BLACK if want_black else SIDE_NONE
     if 1.0 - p > p_c:
-        return SIDE_WHITE
+        return SIDE_WHITE if want_white else SIDE_NONE
     return SIDE_NONE
 
 

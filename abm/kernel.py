@@ -32,7 +32,7 @@ from numba import njit, prange, uint64
 from abm import rng
 from abm.betainc import betainc
 from abm.controller import (BACKWARD, FORWARD, LEFT, RIGHT, SIDE_BLACK, SIDE_NONE, SIDE_WHITE, STOP,  # noqa: F401
-                            ca_command, ca_transition, credibility_side, front_below_d, front_clear)
+                            ca_command, ca_transition, credible_change, front_below_d, front_clear)
 from abm.sensing import exact_reading_mm, noisy_reading_mm, wall_distance_m
 
 # FSM states (SPEC 4)
@@ -101,9 +101,8 @@ def pull(i, alpha, beta, inbox_white, inbox_n, ri, pulled_a, pulled_b, side, dec
     inbox_n[i] = 0
     pulled_a[i] = alpha[i]
     pulled_b[i] = beta[i]
-    side[i] = credibility_side(alpha[i], beta[i], theta, p_c)
-    d = decision[i]
-    if (d == -1 and side[i] != SIDE_NONE) or (d == 1 and side[i] == SIDE_BLACK) or (d == 0 and side[i] == SIDE_WHITE):
+    side[i] = credible_change(alpha[i], beta[i], theta, p_c, decision[i])
+    if side[i] != SIDE_NONE:
         return CHECK
     obs_start[i] = 0
     return RW

@@ -11,26 +11,36 @@ from abm import controller as C
 from abm import numba_cache
 
 
-def literal_side(a, b, theta, p_c):
+def literal_change(a, b, theta, p_c, decision):
+    """SPEC 4's rule as written: p from scipy, the credible side, then whether it is a change."""
     if a == 0 and b == 0:
         return C.SIDE_NONE
     p = 0.0 if b == 0 else 1.0 if a == 0 else betainc(a, b, theta)
-    return C.SIDE_BLACK if p > p_c else C.SIDE_WHITE if 1 - p > p_c else C.SIDE_NONE
+    side = C.SIDE_BLACK if p > p_c else C.SIDE_WHITE if 1 - p > p_c else C.SIDE_NONE
+    if (decision == -1 and side != C.SIDE_NONE) or (decision == 1 and side == C.SIDE_BLACK) or (
+            decision == 0 and side == C.SIDE_WHITE):
+        return side
+    return C.SIDE_NONE
 
 
 @settings(max_examples=3000, deadline=None)
 @given(a=st.integers(0, 40000), b=st.integers(0, 40000), p_c=st.sampled_from([0.9, 0.95, 0.99, 0.6]),
-       theta=st.sampled_from([0.5, 0.3, 0.7]))
-def test_credibility_screen_equals_literal_rule(a, b, p_c, theta):
-    assert C.credibility_side(float(a), float(b), theta, p_c) == literal_side(a, b, theta, p_c)
+       theta=st.sampled_from([0.5, 0.3, 0.7]), decision=st.sampled_from([-1, 0, 1]))
+def test_credibility_screen_equals_literal_rule(a, b, p_c, theta, decision):
+    assert C.credible_change(float(a), float(b), theta, p_c, decision) == literal_change(a, b, theta, p_c, decision)
 
 
 def test_credibility_screen_near_the_threshold():
-    # dense sweep across the credible edge where the screen must hand over to the continued fraction
+    # dense sweep across both credible edges, where the screen must hand over to the continued fraction
+    hits = set()
     for n in (20, 200, 2000, 20000):
         for a in range(int(n * 0.4), int(n * 0.6) + 1, max(1, n // 400)):
             for prior in (0.0, 0.5):
-                assert C.credibility_side(a + prior, n - a + prior, 0.5, 0.95) == literal_side(a + prior, n - a + prior, 0.5, 0.95)
+                for decision in (-1, 0, 1):
+                    want = literal_change(a + prior, n - a + prior, 0.5, 0.95, decision)
+                    assert C.credible_change(a + prior, n - a + prior, 0.5, 0.95, decision) == want
+                    hits.add((decision, want))
+    assert len(hits) == 7  # every decision meets "no change" and each change it can make
 
 
 def test_sub_gaussian_bound_holds():
