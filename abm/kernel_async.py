@@ -400,6 +400,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             # trivial stretches in closed form
             k = 0
             blocked = False
+            trig = False
             if st == PAUSE and cmd[j] == STOP:
                 k = pause_ctr[j]
             elif st == RW:
@@ -482,9 +483,14 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                             break
                         k = min(k, int(gap / closing) + 1)
                     if k > 0:
+                        k_in = k
                         k = wall_trivial_steps(k, moving, blocked, xs[j], ys[j], cos_th[j], sin_th[j], sdx, sdy,
                                                c_seg, layout, size_m, step_m, thr_m, clear_m, sx, sy, sth, sk, dtheta,
                                                noise_key[j], t, d_mm, noise_mm, band_mm, range_mm, can_skip)
+                        # step t + k reads < d (walls only: the neighbours are out of reach for all k_in steps), so
+                        # it goes to CA with its wheel command unchanged: known here, unless that command is one
+                        # the window did not bound (a new segment that never started, other than a stop)
+                        trig = k < k_in and (k > 0 or not new_seg or cmd[j] == STOP)
                 if k > 0 and new_seg:
                     cmd[j] = c_seg
                     seg_x[j] = sx
@@ -494,57 +500,82 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     seg_dy[j] = sdy
                     seg_k[j] = 0
             k = min(k, limit - t)
-            if k > 0:
-                if st == RW:
-                    if cmd[j] == FORWARD and blocked:
-                        for m in range(k):
-                            hx[j, (t + m) & hmask] = xs[j]
-                            hy[j, (t + m) & hmask] = ys[j]
-                    elif cmd[j] == FORWARD:
-                        for m in range(k):
-                            hx[j, (t + m) & hmask] = seg_x[j] + (seg_k[j] + m) * seg_dx[j]
-                            hy[j, (t + m) & hmask] = seg_y[j] + (seg_k[j] + m) * seg_dy[j]
-                        seg_k[j] += k
-                        xs[j] = seg_x[j] + seg_k[j] * seg_dx[j]
-                        ys[j] = seg_y[j] + seg_k[j] * seg_dy[j]
+            if k > 0 or trig:
+                if k > 0:
+                    if st == RW:
+                        if cmd[j] == FORWARD and blocked:
+                            for m in range(k):
+                                hx[j, (t + m) & hmask] = xs[j]
+                                hy[j, (t + m) & hmask] = ys[j]
+                        elif cmd[j] == FORWARD:
+                            for m in range(k):
+                                hx[j, (t + m) & hmask] = seg_x[j] + (seg_k[j] + m) * seg_dx[j]
+                                hy[j, (t + m) & hmask] = seg_y[j] + (seg_k[j] + m) * seg_dy[j]
+                            seg_k[j] += k
+                            xs[j] = seg_x[j] + seg_k[j] * seg_dx[j]
+                            ys[j] = seg_y[j] + seg_k[j] * seg_dy[j]
+                        else:
+                            for m in range(k):
+                                hx[j, (t + m) & hmask] = xs[j]
+                                hy[j, (t + m) & hmask] = ys[j]
+                            seg_k[j] += k
+                            if cmd[j] == LEFT:
+                                ths[j] = seg_th[j] + seg_k[j] * dtheta
+                            else:
+                                ths[j] = seg_th[j] - seg_k[j] * dtheta
+                            cos_th[j] = math.cos(ths[j])
+                            sin_th[j] = math.sin(ths[j])
+                        # the walk counters: the segment's steps, then (if reached) the step that redraws them
+                        if fwd[j] > 0:
+                            used = min(k, fwd[j])
+                            fwd[j] -= used
+                        else:
+                            used = min(k, turn[j])
+                            turn[j] -= used
+                        if k > used:
+                            c3 = uint64(3 * draws[j])
+                            fwd[j] = int(rng.uniform01(rng.mix(walk_key[j], c3)) * s_max)
+                            turn[j] = int(rng.uniform01(rng.mix(walk_key[j], c3 + uint64(1))) * turn_max)
+                            if rng.uniform01(rng.mix(walk_key[j], c3 + uint64(2))) < 0.5:
+                                turn_cmd[j] = LEFT
+                            else:
+                                turn_cmd[j] = RIGHT
+                            draws[j] += 1
+                        if phase[j] == 0 or k > tau - phase[j]:  # the last step was the observation tick
+                            fsm[j] = PAUSE
+                            pause_ctr[j] = pause_steps
                     else:
                         for m in range(k):
                             hx[j, (t + m) & hmask] = xs[j]
                             hy[j, (t + m) & hmask] = ys[j]
-                        seg_k[j] += k
-                        if cmd[j] == LEFT:
+                        pause_ctr[j] -= k
+                    ca_run[j] = 0
+                    phase[j] = (phase[j] + k) % tau
+                    clock[j] = t + k
+                if trig:  # the step into CA: no walk logic, no tick; the unchanged command moves the robot
+                    t2 = t + k
+                    hx[j, t2 & hmask] = xs[j]
+                    hy[j, t2 & hmask] = ys[j]
+                    ri[j, R_STEPPED] += 1
+                    fsm[j] = CA
+                    c = cmd[j]
+                    if c == FORWARD and not blocked:
+                        seg_k[j] += 1
+                        xs[j] = seg_x[j] + seg_k[j] * seg_dx[j]
+                        ys[j] = seg_y[j] + seg_k[j] * seg_dy[j]
+                    elif c == LEFT or c == RIGHT:
+                        seg_k[j] += 1
+                        if c == LEFT:
                             ths[j] = seg_th[j] + seg_k[j] * dtheta
                         else:
                             ths[j] = seg_th[j] - seg_k[j] * dtheta
                         cos_th[j] = math.cos(ths[j])
                         sin_th[j] = math.sin(ths[j])
-                    # the walk counters: the segment's steps, then (if reached) the step that redraws them
-                    if fwd[j] > 0:
-                        used = min(k, fwd[j])
-                        fwd[j] -= used
-                    else:
-                        used = min(k, turn[j])
-                        turn[j] -= used
-                    if k > used:
-                        c3 = uint64(3 * draws[j])
-                        fwd[j] = int(rng.uniform01(rng.mix(walk_key[j], c3)) * s_max)
-                        turn[j] = int(rng.uniform01(rng.mix(walk_key[j], c3 + uint64(1))) * turn_max)
-                        if rng.uniform01(rng.mix(walk_key[j], c3 + uint64(2))) < 0.5:
-                            turn_cmd[j] = LEFT
-                        else:
-                            turn_cmd[j] = RIGHT
-                        draws[j] += 1
-                    if phase[j] == 0 or k > tau - phase[j]:  # the last step was the observation tick
-                        fsm[j] = PAUSE
-                        pause_ctr[j] = pause_steps
-                else:
-                    for m in range(k):
-                        hx[j, (t + m) & hmask] = xs[j]
-                        hy[j, (t + m) & hmask] = ys[j]
-                    pause_ctr[j] -= k
-                ca_run[j] = 0
-                phase[j] = (phase[j] + k) % tau
-                clock[j] = t + k
+                    ca_run[j] = 0
+                    phase[j] += 1
+                    if phase[j] == tau:
+                        phase[j] = 0
+                    clock[j] = t2 + 1
                 first = False
                 continue
 
