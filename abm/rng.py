@@ -88,17 +88,28 @@ def normal_from(h1, h2):
 @njit(cache=True)
 def normal_zig(base):
     """Standard normal truncated to |z| <= Z_MAX, a pure function of the hash `base` (ziggurat, 128 layers).
-
     Attempt a uses hash base (a = 0) or mix(base, 2a): its low 7 bits pick the layer, its top 53 bits
     the uniform u in [-1, 1); 98.8 % of draws return u * x[layer] after one hash. The wedge and tail
-    tests draw from mix(base, 2a + 1)."""
+    tests draw from mix(base, 2a + 1). (The first attempt's fast path is small enough to be inlined
+    into every caller; the rest is `_normal_zig_rest`.)"""
+    u = 2.0 * uniform01(base) - 1.0
+    i = int(base & _ZIG_MASK)
+    if abs(u) < ZIG_RATIO[i]:
+        return u * ZIG_X[i]
+    return _normal_zig_rest(base, u, i)
+
+
+@njit(cache=True)
+def _normal_zig_rest(base, u, i):
+    """`normal_zig` after a first attempt (hash base, uniform u, layer i) that left the fast path."""
     a = 0
     while True:
-        h = base if a == 0 else mix(base, uint64(2 * a))
-        u = 2.0 * uniform01(h) - 1.0
-        i = int(h & _ZIG_MASK)
-        if abs(u) < ZIG_RATIO[i]:
-            return u * ZIG_X[i]
+        if a > 0:
+            h = mix(base, uint64(2 * a))
+            u = 2.0 * uniform01(h) - 1.0
+            i = int(h & _ZIG_MASK)
+            if abs(u) < ZIG_RATIO[i]:
+                return u * ZIG_X[i]
         hb = mix(base, uint64(2 * a + 1))
         if i == 0:  # tail beyond r (Marsaglia's method), truncated at Z_MAX
             x = math.log(uniform01_open0(hb)) / ZIG_R
