@@ -176,16 +176,26 @@ def _cell_neighbours(i, cell, n_cells, head, nxt, xs, ys, nbx, nby):
 
 
 @njit(cache=True)
+def whole_steps(x):
+    """int(x) for a step count x >= 0 that may be huge (a distance over a rate near 0, e.g. a heading of
+    exactly 90 degrees leaves cos = 6e-17): capped at 2^40, far beyond any run, so int() cannot
+    overflow into a negative count; NaN gives 0."""
+    if x != x:
+        return 0
+    return int(min(x, 1099511627776.0))
+
+
+@njit(cache=True)
 def _centre_limit(k, x, y, vx, vy, size_m, radius_m, eps):
     """Cap k so that k forward moves of (vx, vy) keep the centre inside [r, L - r]^2 (none is blocked)."""
     if vx < 0.0:
-        k = min(k, int((x - radius_m - eps) / -vx))
+        k = min(k, whole_steps((x - radius_m - eps) / -vx))
     elif vx > 0.0:
-        k = min(k, int((size_m - radius_m - x - eps) / vx))
+        k = min(k, whole_steps((size_m - radius_m - x - eps) / vx))
     if vy < 0.0:
-        k = min(k, int((y - radius_m - eps) / -vy))
+        k = min(k, whole_steps((y - radius_m - eps) / -vy))
     elif vy > 0.0:
-        k = min(k, int((size_m - radius_m - y - eps) / vy))
+        k = min(k, whole_steps((size_m - radius_m - y - eps) / vy))
     return max(k, 0)
 
 
@@ -370,9 +380,9 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
                     need |= 1 << q
                     continue
                 if ra > 0.0:
-                    jump = min(jump, int((va - thr_f) / ra) + 1)
+                    jump = min(jump, whole_steps((va - thr_f) / ra) + 1)
                 if rb > 0.0:
-                    jump = min(jump, int((vb - thr_f) / rb) + 1)
+                    jump = min(jump, whole_steps((vb - thr_f) / rb) + 1)
             if need == 0:
                 m += jump
                 continue
@@ -417,7 +427,7 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
     while m < k:
         margin = _front_wall_margin(layout, x, y, ca, sa, size_m, thr_s)
         if margin >= 0.0:
-            m += int(margin / rate) + 1
+            m += whole_steps(margin / rate) + 1
         else:
             need = _front_in_band(layout, x, y, ca, sa, size_m, thr_s)
             if need != 0 and _triggers(layout, need, x, y, ca, sa, size_m, range_mm, noise_mm,
@@ -471,7 +481,7 @@ def trivial_steps(i, st, cmd_i, fwd_i, turn_i, turn_cmd_i, pause_i, phase_i, tau
         gap = math.sqrt(d2) - gap_m
         if gap < 0.0:
             return 0
-        k = min(k, int(gap / closing) + 1)
+        k = min(k, whole_steps(gap / closing) + 1)
     return wall_trivial_steps(k, moving, False, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
                               seg_x_i, seg_y_i, seg_th_i, seg_k_i, dtheta, noise_key_i, t_first, d_mm, noise_mm,
                               band_mm, range_mm, True)

@@ -41,7 +41,7 @@ from abm.kernel import (CA, CF_ALPHA0, CF_BETA0, CF_D_MM, CF_P_C, CF_THETA, CI_F
                         P_RANGE_MM, P_SIZE, P_STEP, P_TILE, PAUSE, PULL, R_CA_LONGEST, R_CA_STEPS, R_DELIVERED,
                         R_DROPPED, R_FINAL, R_FIRST, R_FIRST_STEP, R_LAST_STEP, R_SENT, R_STEPPED, RW, SEND,
                         _centre_limit, _read, check, front_body_gap_m, observe, pull, rw_window, simulate_run,
-                        wall_trivial_steps, write_outputs)
+                        wall_trivial_steps, whole_steps, write_outputs)
 
 
 ASYNC_MAX_ROBOTS = 256
@@ -172,7 +172,7 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
             gap = math.sqrt(dx * dx + dy * dy) - lag_m - reach
             if gap < 0.0:
                 return 0, m
-            k = min(k, int(gap / step_m) + 1)
+            k = min(k, whole_steps(gap / step_m) + 1)
     for q in range(m):
         i = members[q]
         if fsm[i] != RW:
@@ -481,7 +481,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                         if gap < 0.0:
                             k = 0
                             break
-                        k = min(k, int(gap / closing) + 1)
+                        k = min(k, whole_steps(gap / closing) + 1)
                     if k > 0:
                         k_in = k
                         k = wall_trivial_steps(k, moving, blocked, xs[j], ys[j], cos_th[j], sin_th[j], sdx, sdy,
@@ -490,7 +490,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                         # step t + k reads < d (walls only: the neighbours are out of reach for all k_in steps), so
                         # it goes to CA with its wheel command unchanged: known here, unless that command is one
                         # the window did not bound (a new segment that never started, other than a stop)
-                        trig = k < k_in and (k > 0 or not new_seg or cmd[j] == STOP)
+                        trig = 0 <= k < k_in and (k > 0 or not new_seg or cmd[j] == STOP)
                 if k > 0 and new_seg:
                     cmd[j] = c_seg
                     seg_x[j] = sx

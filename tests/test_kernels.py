@@ -107,3 +107,26 @@ def test_event_mode_equals_stepped_over_the_search_space(feedback):
     b = simulate(sc, ctrls, seeds, kernel="events", series_every_steps=400)
     _assert_same(a, b)
     assert (b.robot_int[..., K.R_STEPPED] < a.robot_int[..., K.R_STEPPED]).mean() > 0.9
+
+
+def test_whole_steps_never_overflows():
+    # a heading of exactly 90 degrees leaves cos = 6e-17: distance / rate exceeds 2^63, and a plain int()
+    # wrapped to a negative step count (found by a PSO particle, seed 5 below)
+    assert K.whole_steps(0.3 / 1.7e-20) == 2**40
+    assert K.whole_steps(float("inf")) == 2**40
+    assert K.whole_steps(float("nan")) == 0
+    assert K.whole_steps(3.9) == 3
+    vx = 0.0276816 * 0.008 * np.cos(np.pi / 2)
+    assert K._centre_limit(10**6, 0.5, 0.5, vx, 0.0002214528, 1.0, 0.015, 1e-9) == int((0.485 - 1e-9) / 0.0002214528)
+
+
+def test_event_mode_equals_stepped_heading_90_degrees_particle():
+    """The PSO particle (149, 1004, 62.16, 8) on seed 5 (a robot starts at exactly 90 degrees) took a
+    wrapped, negative step count into the event kernel's CA fast path; a full 3600 s run now agrees."""
+    sc = Scenario.from_config(make_cfg(duration_s=3600.0))
+    ctrl = ControllerConfig(tau=149, s=1004, d_mm=62.15541726, h=8)
+    a = simulate(sc, ctrl, [5], kernel="stepped")
+    b = simulate(sc, ctrl, [5], kernel="events")
+    np.testing.assert_array_equal(a.robot_int[..., COMPARED], b.robot_int[..., COMPARED])
+    np.testing.assert_array_equal(a.robot_float, b.robot_float)
+    np.testing.assert_array_equal(a.dec_step, b.dec_step)
