@@ -288,7 +288,11 @@ def describe(executor: Executor) -> str:
 
 
 def evaluate_batched(executor: Executor, n_chunks: int, objective, positions, seeds):
-    """fitness [m, k] of objective over every (row, seed) pair, in n_chunks batched calls."""
+    """fitness [m, k] of objective over every (row, seed) pair, in n_chunks batched calls.
+
+    Chunk c takes the pairs c, c + n_chunks, c + 2 n_chunks, ... of the row-major list, so every chunk
+    holds a share of every row: rows (particles) differ several-fold in cost, and contiguous chunks
+    left one worker idle for most of a PSO iteration. A run's result does not depend on its chunk."""
     import numpy as np
 
     positions = np.asarray(positions, dtype=np.float64)
@@ -296,10 +300,13 @@ def evaluate_batched(executor: Executor, n_chunks: int, objective, positions, se
     m, k = seeds.shape
     flat_x = np.repeat(positions, k, axis=0)
     flat_s = seeds.reshape(m * k, 1)
-    edges = np.linspace(0, m * k, max(1, min(n_chunks, m * k)) + 1).round().astype(np.int64)
-    futures = [executor.submit(objective, flat_x[a:b], flat_s[a:b]) for a, b in zip(edges[:-1], edges[1:]) if b > a]
-    parts = [np.asarray(f.result(), dtype=np.float64).reshape(-1) for f in futures]
-    out = np.concatenate(parts) if parts else np.empty(0)
-    if out.shape != (m * k,):
-        raise ValueError(f"objective returned {out.size} values for {m * k} evaluations")
+    n = max(1, min(n_chunks, m * k))
+    index = [np.arange(c, m * k, n) for c in range(n)]
+    futures = [executor.submit(objective, flat_x[ix], flat_s[ix]) for ix in index]
+    out = np.empty(m * k)
+    for ix, f in zip(index, futures):
+        part = np.asarray(f.result(), dtype=np.float64).reshape(-1)
+        if part.shape != ix.shape:
+            raise ValueError(f"objective returned {part.size} values for {ix.size} evaluations")
+        out[ix] = part
     return out.reshape(m, k)
