@@ -646,8 +646,11 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                                 ths[i] = seg_th[i] + seg_k[i] * dtheta
                             else:
                                 ths[i] = seg_th[i] - seg_k[i] * dtheta
-                            cos_th[i] = math.cos(ths[i])
-                            sin_th[i] = math.sin(ths[i])
+                            th_new = ths[i]  # one local argument: the compiler fuses the pair into one sincos
+                            c_new = math.cos(th_new)
+                            s_new = math.sin(th_new)
+                            cos_th[i] = c_new
+                            sin_th[i] = s_new
                     else:
                         pause_ctr[i] -= lag
                     phase[i] = (phase[i] + lag) % tau
@@ -858,8 +861,11 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                     ths[i] = seg_th[i] + seg_k[i] * dtheta
                 else:
                     ths[i] = seg_th[i] - seg_k[i] * dtheta
-                cos_th[i] = math.cos(ths[i])
-                sin_th[i] = math.sin(ths[i])
+                th_new = ths[i]  # one local argument: the compiler fuses the pair into one sincos
+                c_new = math.cos(th_new)
+                s_new = math.sin(th_new)
+                cos_th[i] = c_new
+                sin_th[i] = s_new
         if events:
             for i in range(n):
                 if active[i]:

@@ -523,8 +523,11 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                                 ths[j] = seg_th[j] + seg_k[j] * dtheta
                             else:
                                 ths[j] = seg_th[j] - seg_k[j] * dtheta
-                            cos_th[j] = math.cos(ths[j])
-                            sin_th[j] = math.sin(ths[j])
+                            th_new = ths[j]  # one local argument: the compiler fuses the pair into one sincos
+                            c_new = math.cos(th_new)
+                            s_new = math.sin(th_new)
+                            cos_th[j] = c_new
+                            sin_th[j] = s_new
                         # the walk counters: the segment's steps, then (if reached) the step that redraws them
                         if fwd[j] > 0:
                             used = min(k, fwd[j])
@@ -569,8 +572,11 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                             ths[j] = seg_th[j] + seg_k[j] * dtheta
                         else:
                             ths[j] = seg_th[j] - seg_k[j] * dtheta
-                        cos_th[j] = math.cos(ths[j])
-                        sin_th[j] = math.sin(ths[j])
+                        th_new = ths[j]  # one local argument: the compiler fuses the pair into one sincos
+                        c_new = math.cos(th_new)
+                        s_new = math.sin(th_new)
+                        cos_th[j] = c_new
+                        sin_th[j] = s_new
                     ca_run[j] = 0
                     phase[j] += 1
                     if phase[j] == tau:
@@ -778,8 +784,11 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     ths[j] = seg_th[j] + seg_k[j] * dtheta
                 else:
                     ths[j] = seg_th[j] - seg_k[j] * dtheta
-                cos_th[j] = math.cos(ths[j])
-                sin_th[j] = math.sin(ths[j])
+                th_new = ths[j]  # one local argument: the compiler fuses the pair into one sincos
+                c_new = math.cos(th_new)
+                s_new = math.sin(th_new)
+                cos_th[j] = c_new
+                sin_th[j] = s_new
             clock[j] = t + 1
 
     write_outputs(ri, decision, xs, ys, ths, pulled_a, pulled_b, alpha, beta, theta, out_ri, out_rf)
