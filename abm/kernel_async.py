@@ -595,6 +595,28 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     if i != j and clock[i] == t and (nx - xs[i]) * (nx - xs[i]) + (ny - ys[i]) * (ny - ys[i]) < min_d2:
                         touching = True
                         break
+                # what `static_cluster_steps` requires of robot j's own neighbours, checked before the call (a
+                # call passes some thirty arrays): all at clock t, and each in a pause or a blocked-looking drive
+                for i in range(n):
+                    if not touching:
+                        break
+                    if i == j:
+                        continue
+                    ct = clock[i]
+                    if ct > t:
+                        px = hx[i, t & hmask]
+                        py = hy[i, t & hmask]
+                        lag_m = 0.0
+                    else:
+                        px = xs[i]
+                        py = ys[i]
+                        lag_m = step_m * (t - ct)
+                    dx = px - xs[j]
+                    dy = py - ys[j]
+                    if dx * dx + dy * dy < (r_rw + lag_m) * (r_rw + lag_m):
+                        if ct != t or not ((fsm[i] == PAUSE and cmd[i] == STOP) or (
+                                fsm[i] == RW and cmd[i] == FORWARD and fwd[i] > 0 and phase[i] != 0)):
+                            touching = False
                 if touching:
                     k, m_cl = static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, fwd, phase,
                                                    pause_ctr, tau, seg_x, seg_y, seg_dx, seg_dy, seg_k, hx, hy, hmask,
