@@ -329,8 +329,16 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
         c_min = clock[j]
         # sends of steps every robot has passed enter the inboxes
         if absorbed < c_min:
-            absorbed = absorb_sends(absorbed, c_min, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key,
-                                    drop_p, inbox_white, inbox_n, ri)
+            pending = False  # most steps send nothing: no call (its fourteen array arguments are reference-counted)
+            for q in range(absorbed, c_min):
+                if b_cnt[q & hmask] > 0:
+                    pending = True
+                    break
+            if pending:
+                absorbed = absorb_sends(absorbed, c_min, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key,
+                                        drop_p, inbox_white, inbox_n, ri)
+            else:
+                absorbed = c_min
         if every > 0 and rec < n_rec and c_min == rec * every:
             for i in range(n):  # every robot waits at the sample step: all clocks are c_min
                 ser_pose[rec, i, 0] = xs[i]
