@@ -40,7 +40,7 @@ from abm.kernel import (CA, CF_ALPHA0, CF_BETA0, CF_D_MM, CF_P_C, CF_THETA, CI_F
                         D_TURN_MAX, OBS, P_COMM_RANGE, P_DROP, P_DTHETA, P_FLIP, P_FRONT_OFF, P_NOISE_MM, P_RADIUS,
                         P_RANGE_MM, P_SIZE, P_STEP, P_TILE, PAUSE, PULL, R_CA_LONGEST, R_CA_STEPS, R_DELIVERED,
                         R_DROPPED, R_FINAL, R_FIRST, R_FIRST_STEP, R_LAST_STEP, R_SENT, R_STEPPED, RW, SEND,
-                        _centre_limit, _read, check, front_body_gap_m, observe, pull, rw_window, simulate_run,
+                        _centre_limit, _read, check, front_body_gap_m, observe, pull, simulate_run,
                         wall_trivial_steps, whole_steps, write_outputs)
 
 
