@@ -80,6 +80,40 @@ def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_va
     return absorbed
 
 
+@njit(cache=True, inline="always")
+def fill_still(hxf, hyf, i, t, k, hmask, x, y):
+    """History of robot i for steps t .. t + k - 1: standing at (x, y). hxf, hyf are the history rings
+    flattened (robot i's ring starts at i * (hmask + 1)); two contiguous runs with every value in a local,
+    so the compiler stores whole vector registers."""
+    h_len = hmask + 1
+    a = t & hmask
+    n1 = min(k, h_len - a)
+    o = i * h_len
+    for m in range(o + a, o + a + n1):
+        hxf[m] = x
+        hyf[m] = y
+    for m in range(o, o + k - n1):
+        hxf[m] = x
+        hyf[m] = y
+
+
+@njit(cache=True, inline="always")
+def fill_line(hxf, hyf, i, t, k, hmask, x0, y0, k0, dx, dy):
+    """History of robot i for steps t .. t + k - 1 of a forward segment: x0 + (k0 + m) * dx (the arithmetic
+    of the step itself), written as `fill_still` does."""
+    h_len = hmask + 1
+    a = t & hmask
+    n1 = min(k, h_len - a)
+    o = i * h_len + a
+    for m in range(n1):
+        hxf[o + m] = x0 + (k0 + m) * dx
+        hyf[o + m] = y0 + (k0 + m) * dy
+    o = i * h_len - n1
+    for m in range(n1, k):
+        hxf[o + m] = x0 + (k0 + m) * dx
+        hyf[o + m] = y0 + (k0 + m) * dy
+
+
 @njit(cache=True, _nrt=False)
 def _pose_at(i, t, ct, xs, ys, hx, hy, hmask, step_m):
     """Robot i's position at the start of step t as far as it is known, and how far it may be from it:
@@ -303,6 +337,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     hmask = h_len - 1
     hx = np.empty((n, h_len))
     hy = np.empty((n, h_len))
+    hxf = hx.reshape(n * h_len)  # the same memory, flat: the history fills store contiguously
+    hyf = hy.reshape(n * h_len)
     clock = np.zeros(n, np.int64)
     b_cnt = np.zeros(h_len, np.int64)
     b_sender = np.zeros((h_len, n), np.int64)
@@ -385,9 +421,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                         seg_dx[j] = step_m * cos_th[j]
                         seg_dy[j] = step_m * sin_th[j]
                         seg_k[j] = 0
-                    for m in range(n_cyc):
-                        hx[j, (t + m) & hmask] = xs[j]
-                        hy[j, (t + m) & hmask] = ys[j]
+                    fill_still(hxf, hyf, j, t, n_cyc, hmask, xs[j], ys[j])
                     pause_ctr[j] = 0
                     covered += observe(j, xs[j], ys[j], tile_m, n_tiles, white, flip_p, flip_key, ri, alpha, beta,
                                        obs, last_colour, sampled)
@@ -512,20 +546,14 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 if k > 0:
                     if st == RW:
                         if cmd[j] == FORWARD and blocked:
-                            for m in range(k):
-                                hx[j, (t + m) & hmask] = xs[j]
-                                hy[j, (t + m) & hmask] = ys[j]
+                            fill_still(hxf, hyf, j, t, k, hmask, xs[j], ys[j])
                         elif cmd[j] == FORWARD:
-                            for m in range(k):
-                                hx[j, (t + m) & hmask] = seg_x[j] + (seg_k[j] + m) * seg_dx[j]
-                                hy[j, (t + m) & hmask] = seg_y[j] + (seg_k[j] + m) * seg_dy[j]
+                            fill_line(hxf, hyf, j, t, k, hmask, seg_x[j], seg_y[j], seg_k[j], seg_dx[j], seg_dy[j])
                             seg_k[j] += k
                             xs[j] = seg_x[j] + seg_k[j] * seg_dx[j]
                             ys[j] = seg_y[j] + seg_k[j] * seg_dy[j]
                         else:
-                            for m in range(k):
-                                hx[j, (t + m) & hmask] = xs[j]
-                                hy[j, (t + m) & hmask] = ys[j]
+                            fill_still(hxf, hyf, j, t, k, hmask, xs[j], ys[j])
                             seg_k[j] += k
                             if cmd[j] == LEFT:
                                 ths[j] = seg_th[j] + seg_k[j] * dtheta
@@ -556,9 +584,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                             fsm[j] = PAUSE
                             pause_ctr[j] = pause_steps
                     else:
-                        for m in range(k):
-                            hx[j, (t + m) & hmask] = xs[j]
-                            hy[j, (t + m) & hmask] = ys[j]
+                        fill_still(hxf, hyf, j, t, k, hmask, xs[j], ys[j])
                         pause_ctr[j] -= k
                     ca_run[j] = 0
                     phase[j] = (phase[j] + k) % tau
@@ -633,9 +659,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     if k > 0:
                         for q in range(m_cl):
                             i = members[q]
-                            for mm in range(k):
-                                hx[i, (t + mm) & hmask] = xs[i]
-                                hy[i, (t + mm) & hmask] = ys[i]
+                            fill_still(hxf, hyf, i, t, k, hmask, xs[i], ys[i])
                             if fsm[i] == RW:
                                 fwd[i] -= k
                             else:
