@@ -363,7 +363,6 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
             else:
                 d30, r30, d31, r31 = dx_, rx_, dy_, ry_
         while m < k:
-            jump = k - m
             need = 0
             for q in range(4):
                 if q == 0:
@@ -374,16 +373,23 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
                     da, ra, db, rb = d20, r20, d21, r21
                 else:
                     da, ra, db, rb = d30, r30, d31, r31
-                va = da - m * ra
-                vb = db - m * rb
-                if va < thr_f or vb < thr_f:
+                if da - m * ra < thr_f or db - m * rb < thr_f:
                     need |= 1 << q
-                    continue
-                if ra > 0.0:
-                    jump = min(jump, whole_steps((va - thr_f) / ra) + 1)
-                if rb > 0.0:
-                    jump = min(jump, whole_steps((vb - thr_f) / rb) + 1)
-            if need == 0:
+            if need == 0:  # no sensor in the band: jump to the first step at which one may enter it
+                jump = k - m
+                for q in range(4):
+                    if q == 0:
+                        da, ra, db, rb = d00, r00, d01, r01
+                    elif q == 1:
+                        da, ra, db, rb = d10, r10, d11, r11
+                    elif q == 2:
+                        da, ra, db, rb = d20, r20, d21, r21
+                    else:
+                        da, ra, db, rb = d30, r30, d31, r31
+                    if ra > 0.0:
+                        jump = min(jump, whole_steps((da - m * ra - thr_f) / ra) + 1)
+                    if rb > 0.0:
+                        jump = min(jump, whole_steps((db - m * rb - thr_f) / rb) + 1)
                 m += jump
                 continue
             # a step inside the band: does an in-band sensor read < d? The linear wall distance decides
