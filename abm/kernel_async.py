@@ -83,18 +83,19 @@ def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_va
 @njit(cache=True, inline="always")
 def fill_still(hxf, hyf, i, t, k, hmask, x, y):
     """History of robot i for steps t .. t + k - 1: standing at (x, y). hxf, hyf are the history rings
-    flattened (robot i's ring starts at i * (hmask + 1)); two contiguous runs with every value in a local,
-    so the compiler stores whole vector registers."""
+    flattened (robot i's ring starts at i * (hmask + 1)); two contiguous runs with every value in a local and
+    unsigned indices (no negative-index wraparound), so the compiler stores whole vector registers."""
     h_len = hmask + 1
     a = t & hmask
     n1 = min(k, h_len - a)
-    o = i * h_len
-    for m in range(o + a, o + a + n1):
-        hxf[m] = x
-        hyf[m] = y
-    for m in range(o, o + k - n1):
-        hxf[m] = x
-        hyf[m] = y
+    o = uint64(i * h_len + a)
+    for m in range(n1):
+        hxf[o + uint64(m)] = x
+        hyf[o + uint64(m)] = y
+    o = uint64(i * h_len)
+    for m in range(k - n1):
+        hxf[o + uint64(m)] = x
+        hyf[o + uint64(m)] = y
 
 
 @njit(cache=True, inline="always")
@@ -104,14 +105,14 @@ def fill_line(hxf, hyf, i, t, k, hmask, x0, y0, k0, dx, dy):
     h_len = hmask + 1
     a = t & hmask
     n1 = min(k, h_len - a)
-    o = i * h_len + a
+    o = uint64(i * h_len + a)
     for m in range(n1):
-        hxf[o + m] = x0 + (k0 + m) * dx
-        hyf[o + m] = y0 + (k0 + m) * dy
-    o = i * h_len - n1
-    for m in range(n1, k):
-        hxf[o + m] = x0 + (k0 + m) * dx
-        hyf[o + m] = y0 + (k0 + m) * dy
+        hxf[o + uint64(m)] = x0 + (k0 + m) * dx
+        hyf[o + uint64(m)] = y0 + (k0 + m) * dy
+    o = uint64(i * h_len)
+    for m in range(k - n1):
+        hxf[o + uint64(m)] = x0 + (k0 + n1 + m) * dx
+        hyf[o + uint64(m)] = y0 + (k0 + n1 + m) * dy
 
 
 @njit(cache=True, _nrt=False)
