@@ -4,7 +4,12 @@
 Inside step t (SPEC 4): (1) radio events due at t enter inboxes; (2) each robot, in index order,
 senses on the start-of-step poses and makes one FSM transition; (3) robots move in index order
 with contact blocking. Poses inside a motion segment are computed from the segment start and the
-number of executed moves, never accumulated.
+number of executed moves, never accumulated: x0 + m * (dx, dy) driving, and spinning the heading
+th0 +- m * dtheta with its direction (cos, sin) the start direction rotated by m * dtheta
+(`spin_cos_sin`: angle addition with a per-run table of cos, sin of m * dtheta; no libm call per
+spin step, which was ~7-9 % of the event kernel's time). The direction a segment starts with is
+the previous segment's last, so the sensed direction and cos/sin of the recorded heading agree to
+rounding (1e-13 after ~10^5 segments), not bit for bit.
 
 Sensing is skipped where its outcome is already fixed: in RW a robot whose nearest obstacle is
 farther than d plus the largest possible noise cannot read < d on a front sensor, a front reading
@@ -174,6 +179,34 @@ def _cell_neighbours(i, cell, n_cells, head, nxt, xs, ys, nbx, nby):
                 j = nxt[j]
     return m
 
+SPIN_TABLE_STEPS = 256  # spin steps whose rotation is tabulated per run (longer spins call libm)
+
+
+@njit(cache=True)
+def spin_table(dtheta, n):
+    """cos and sin of m * dtheta for m < n: the rotation after m steps of a spin segment."""
+    tab = np.empty((n, 2))
+    for m in range(n):
+        tab[m, 0] = math.cos(m * dtheta)
+        tab[m, 1] = math.sin(m * dtheta)
+    return tab
+
+
+@njit(cache=True, _nrt=False)
+def spin_cos_sin(c0, s0, m, left, tab, dtheta):
+    """(cos, sin) of the heading m steps into a spin segment that started with direction (c0, s0), turning
+    left (counter-clockwise) or right: (c0, s0) rotated by m * dtheta by angle addition, a pure function of the
+    segment start and m (SPEC 2), with no libm call per step."""
+    if m < tab.shape[0]:
+        cm = tab[m, 0]
+        sm = tab[m, 1]
+    else:
+        cm = math.cos(m * dtheta)
+        sm = math.sin(m * dtheta)
+    if left:
+        return c0 * cm - s0 * sm, s0 * cm + c0 * sm
+    return c0 * cm + s0 * sm, s0 * cm - c0 * sm
+
 
 @njit(cache=True)
 def whole_steps(x):
@@ -300,8 +333,8 @@ def front_body_gap_m(lx, ly, layout, thr_m):
 
 @njit(cache=True, _nrt=False)
 def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
-                       seg_x_i, seg_y_i, seg_th_i, seg_k_i, dtheta, noise_key_i, t_first, d_mm, noise_mm, band_mm,
-                       range_mm, can_skip):
+                       seg_x_i, seg_y_i, seg_c_i, seg_s_i, seg_k_i, dtheta, spin_tab, noise_key_i, t_first, d_mm, noise_mm,
+                       band_mm, range_mm, can_skip):
     """How many of the next k steps of an RW segment (neighbours already out of reach) read no front
     sensor below d.
 
@@ -441,17 +474,15 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
                 return m
             m += 1
         if m < k:  # the heading at step m, exactly as the stepped kernel has it
-            th = seg_th_i + (seg_k_i + m) * dtheta if cmd_i == LEFT else seg_th_i - (seg_k_i + m) * dtheta
-            ca = math.cos(th)
-            sa = math.sin(th)
+            ca, sa = spin_cos_sin(seg_c_i, seg_s_i, seg_k_i + m, cmd_i == LEFT, spin_tab, dtheta)
     return k
 
 
 @njit(cache=True, _nrt=False)
 def trivial_steps(i, st, cmd_i, fwd_i, turn_i, turn_cmd_i, pause_i, phase_i, tau, c, s, vx, vy, xs, ys,
                   layout, size_m, radius_m, step_m, thr_m, clear_m, can_skip,
-                  seg_x_i, seg_y_i, seg_th_i, seg_k_i, dtheta, noise_key_i, t_first, d_mm, noise_mm, band_mm,
-                  range_mm):
+                  seg_x_i, seg_y_i, seg_c_i, seg_s_i, seg_k_i, dtheta, spin_tab, noise_key_i, t_first, d_mm, noise_mm,
+                  band_mm, range_mm):
     """How many steps from robot i's current step t_first on are trivial for it, whatever the others do.
 
     Trivial: PAUSE counting down with the wheels stopped; or RW with no observation tick, driving on
@@ -489,8 +520,8 @@ def trivial_steps(i, st, cmd_i, fwd_i, turn_i, turn_cmd_i, pause_i, phase_i, tau
             return 0
         k = min(k, whole_steps(gap / closing) + 1)
     return wall_trivial_steps(k, moving, False, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
-                              seg_x_i, seg_y_i, seg_th_i, seg_k_i, dtheta, noise_key_i, t_first, d_mm, noise_mm,
-                              band_mm, range_mm, True)
+                              seg_x_i, seg_y_i, seg_c_i, seg_s_i, seg_k_i, dtheta, spin_tab, noise_key_i, t_first,
+                              d_mm, noise_mm, band_mm, range_mm, True)
 
 
 @njit(cache=True)
@@ -569,6 +600,9 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
     seg_x = x0.copy()
     seg_y = y0.copy()
     seg_th = th0.copy()
+    seg_c = cos_th.copy()  # direction at the segment start: spin headings rotate it (spin_cos_sin)
+    seg_s = sin_th.copy()
+    spin_tab = spin_table(dtheta, SPIN_TABLE_STEPS)
     seg_dx = np.zeros(n)
     seg_dy = np.zeros(n)
     seg_k = np.zeros(n, np.int64)
@@ -652,9 +686,7 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                                 ths[i] = seg_th[i] + seg_k[i] * dtheta
                             else:
                                 ths[i] = seg_th[i] - seg_k[i] * dtheta
-                            th_new = ths[i]  # one local argument: the compiler fuses the pair into one sincos
-                            c_new = math.cos(th_new)
-                            s_new = math.sin(th_new)
+                            c_new, s_new = spin_cos_sin(seg_c[i], seg_s[i], seg_k[i], cmd[i] == LEFT, spin_tab, dtheta)
                             cos_th[i] = c_new
                             sin_th[i] = s_new
                     else:
@@ -689,8 +721,8 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                 ser_state[rec, i] = fsm[i]
                 ser_dec[rec, i] = decision[i]
                 if record_readings:
-                    c = math.cos(ths[i])
-                    s = math.sin(ths[i])
+                    c = cos_th[i]
+                    s = sin_th[i]
                     sk = rng.step_key(noise_key[i], t)
                     for k in range(layout.shape[0]):
                         ser_read[rec, i, k] = _read(layout, k, i, xs[i], ys[i], c, s, xs, ys, phys, sk)
@@ -820,6 +852,8 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                 seg_x[i] = xs[i]
                 seg_y[i] = ys[i]
                 seg_th[i] = ths[i]
+                seg_c[i] = cos_th[i]
+                seg_s[i] = sin_th[i]
                 seg_dx[i] = step_m * cos_th[i]
                 seg_dy[i] = step_m * sin_th[i]
                 seg_k[i] = 0
@@ -867,9 +901,7 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                     ths[i] = seg_th[i] + seg_k[i] * dtheta
                 else:
                     ths[i] = seg_th[i] - seg_k[i] * dtheta
-                th_new = ths[i]  # one local argument: the compiler fuses the pair into one sincos
-                c_new = math.cos(th_new)
-                s_new = math.sin(th_new)
+                c_new, s_new = spin_cos_sin(seg_c[i], seg_s[i], seg_k[i], c == LEFT, spin_tab, dtheta)
                 cos_th[i] = c_new
                 sin_th[i] = s_new
         if events:
@@ -879,8 +911,8 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                     next_event[i] = t + 1 + trivial_steps(
                         i, fsm[i], cmd[i], fwd[i], turn[i], turn_cmd[i], pause_ctr[i], phase[i], tau, cos_th[i],
                         sin_th[i], seg_dx[i], seg_dy[i], xs, ys, layout, size_m, radius_m, step_m, thr_m, clear_m,
-                        can_skip, seg_x[i], seg_y[i], seg_th[i], seg_k[i], dtheta, noise_key[i], t + 1, d_mm,
-                        noise_mm, band_mm, range_mm)
+                        can_skip, seg_x[i], seg_y[i], seg_c[i], seg_s[i], seg_k[i], dtheta, spin_tab, noise_key[i],
+                        t + 1, d_mm, noise_mm, band_mm, range_mm)
         else:
             t += 1
 

@@ -40,7 +40,7 @@ from abm.kernel import (CA, CF_ALPHA0, CF_BETA0, CF_D_MM, CF_P_C, CF_THETA, CI_F
                         D_TURN_MAX, OBS, P_COMM_RANGE, P_DROP, P_DTHETA, P_FLIP, P_FRONT_OFF, P_NOISE_MM, P_RADIUS,
                         P_RANGE_MM, P_SIZE, P_STEP, P_TILE, PAUSE, PULL, R_CA_LONGEST, R_CA_STEPS, R_DELIVERED,
                         R_DROPPED, R_FINAL, R_FIRST, R_FIRST_STEP, R_LAST_STEP, R_SENT, R_STEPPED, RW, SEND,
-                        _centre_limit, _read, check, front_body_gap_m, observe, pull, simulate_run,
+                        _centre_limit, _read, check, front_body_gap_m, spin_cos_sin, spin_table, SPIN_TABLE_STEPS, observe, pull, simulate_run,
                         wall_trivial_steps, whole_steps, write_outputs)
 
 
@@ -294,6 +294,9 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     seg_x = x0.copy()
     seg_y = y0.copy()
     seg_th = th0.copy()
+    seg_c = cos_th.copy()  # direction at the segment start: spin headings rotate it (kernel.spin_cos_sin)
+    seg_s = sin_th.copy()
+    spin_tab = spin_table(dtheta, SPIN_TABLE_STEPS)
     seg_dx = np.zeros(n)
     seg_dy = np.zeros(n)
     seg_k = np.zeros(n, np.int64)
@@ -385,8 +388,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 ser_state[rec, i] = fsm[i]
                 ser_dec[rec, i] = decision[i]
                 if record_readings:
-                    c = math.cos(ths[i])
-                    s = math.sin(ths[i])
+                    c = cos_th[i]
+                    s = sin_th[i]
                     sk = rng.step_key(noise_key[i], c_min)
                     for k in range(layout.shape[0]):
                         ser_read[rec, i, k] = _read(layout, k, i, xs[i], ys[i], c, s, xs, ys, phys, sk)
@@ -419,6 +422,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                         seg_x[j] = xs[j]
                         seg_y[j] = ys[j]
                         seg_th[j] = ths[j]
+                        seg_c[j] = cos_th[j]
+                        seg_s[j] = sin_th[j]
                         seg_dx[j] = step_m * cos_th[j]
                         seg_dy[j] = step_m * sin_th[j]
                         seg_k[j] = 0
@@ -467,6 +472,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     sx = xs[j]
                     sy = ys[j]
                     sth = ths[j]
+                    sc = cos_th[j]
+                    ss = sin_th[j]
                     sdx = step_m * cos_th[j]
                     sdy = step_m * sin_th[j]
                     sk = 0
@@ -474,6 +481,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     sx = seg_x[j]
                     sy = seg_y[j]
                     sth = seg_th[j]
+                    sc = seg_c[j]
+                    ss = seg_s[j]
                     sdx = seg_dx[j]
                     sdy = seg_dy[j]
                     sk = seg_k[j]
@@ -528,8 +537,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     if k > 0:
                         k_in = k
                         k = wall_trivial_steps(k, moving, blocked, xs[j], ys[j], cos_th[j], sin_th[j], sdx, sdy,
-                                               c_seg, layout, size_m, step_m, thr_m, clear_m, sx, sy, sth, sk, dtheta,
-                                               noise_key[j], t, d_mm, noise_mm, band_mm, range_mm, can_skip)
+                                               c_seg, layout, size_m, step_m, thr_m, clear_m, sx, sy, sc, ss, sk, dtheta,
+                                               spin_tab, noise_key[j], t, d_mm, noise_mm, band_mm, range_mm, can_skip)
                         # step t + k reads < d (walls only: the neighbours are out of reach for all k_in steps), so
                         # it goes to CA with its wheel command unchanged: known here, unless that command is one
                         # the window did not bound (a new segment that never started, other than a stop)
@@ -539,6 +548,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     seg_x[j] = sx
                     seg_y[j] = sy
                     seg_th[j] = sth
+                    seg_c[j] = sc
+                    seg_s[j] = ss
                     seg_dx[j] = sdx
                     seg_dy[j] = sdy
                     seg_k[j] = 0
@@ -560,9 +571,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                                 ths[j] = seg_th[j] + seg_k[j] * dtheta
                             else:
                                 ths[j] = seg_th[j] - seg_k[j] * dtheta
-                            th_new = ths[j]  # one local argument: the compiler fuses the pair into one sincos
-                            c_new = math.cos(th_new)
-                            s_new = math.sin(th_new)
+                            c_new, s_new = spin_cos_sin(seg_c[j], seg_s[j], seg_k[j], cmd[j] == LEFT, spin_tab, dtheta)
                             cos_th[j] = c_new
                             sin_th[j] = s_new
                         # the walk counters: the segment's steps, then (if reached) the step that redraws them
@@ -607,9 +616,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                             ths[j] = seg_th[j] + seg_k[j] * dtheta
                         else:
                             ths[j] = seg_th[j] - seg_k[j] * dtheta
-                        th_new = ths[j]  # one local argument: the compiler fuses the pair into one sincos
-                        c_new = math.cos(th_new)
-                        s_new = math.sin(th_new)
+                        c_new, s_new = spin_cos_sin(seg_c[j], seg_s[j], seg_k[j], c == LEFT, spin_tab, dtheta)
                         cos_th[j] = c_new
                         sin_th[j] = s_new
                     ca_run[j] = 0
@@ -805,6 +812,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 seg_x[j] = xs[j]
                 seg_y[j] = ys[j]
                 seg_th[j] = ths[j]
+                seg_c[j] = cos_th[j]
+                seg_s[j] = sin_th[j]
                 seg_dx[j] = step_m * cos_th[j]
                 seg_dy[j] = step_m * sin_th[j]
                 seg_k[j] = 0
@@ -839,9 +848,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     ths[j] = seg_th[j] + seg_k[j] * dtheta
                 else:
                     ths[j] = seg_th[j] - seg_k[j] * dtheta
-                th_new = ths[j]  # one local argument: the compiler fuses the pair into one sincos
-                c_new = math.cos(th_new)
-                s_new = math.sin(th_new)
+                c_new, s_new = spin_cos_sin(seg_c[j], seg_s[j], seg_k[j], c == LEFT, spin_tab, dtheta)
                 cos_th[j] = c_new
                 sin_th[j] = s_new
             clock[j] = t + 1

@@ -42,7 +42,9 @@ class Robot:
     beta: float
     state: str = RW
     command: str = "stop"
-    seg: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)  # x0, y0, th0, dx, dy
+    seg: tuple = (0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # x0, y0, th0, dx, dy, cos0, sin0
+    c: float = 1.0  # direction (cos, sin) of the heading: the segment start's, rotated by each spin step
+    s: float = 0.0
     moves: int = 0
     forward_count: int = 0
     turn_count: int = 0
@@ -74,7 +76,8 @@ class ReferenceRun:
         self.robots = [Robot(i, float(xs[i]), float(ys[i]), float(ths[i]), float(controller.alpha0),
                              float(controller.beta0)) for i in range(sc.robot.n)]
         for r in self.robots:
-            r.seg = (r.x, r.y, r.th, 0.0, 0.0)
+            r.c, r.s = math.cos(r.th), math.sin(r.th)
+            r.seg = (r.x, r.y, r.th, 0.0, 0.0, r.c, r.s)
             r.p = belief(r.alpha, r.beta, controller.theta)
         self.layout = sc.layout()
         self.queue: list = []
@@ -89,7 +92,7 @@ class ReferenceRun:
     def readings(self, r: Robot) -> list[float]:
         xs = np.array([q.x for q in self.robots])
         ys = np.array([q.y for q in self.robots])
-        c, s = math.cos(r.th), math.sin(r.th)
+        c, s = r.c, r.s
         nk = rng.py_stream_key(self.key, rng.PURPOSE_NOISE, r.index)
         out = []
         rng_mm, noise = self.sc.robot.sensor_range_mm, self.sc.robot.sensor_noise_mm
@@ -113,7 +116,7 @@ class ReferenceRun:
     def set_command(self, r: Robot, cmd: str) -> None:
         if cmd != r.command:
             r.command = cmd
-            r.seg = (r.x, r.y, r.th, self.step_m * math.cos(r.th), self.step_m * math.sin(r.th))
+            r.seg = (r.x, r.y, r.th, self.step_m * r.c, self.step_m * r.s, r.c, r.s)
             r.moves = 0
 
     def walk(self, r: Robot) -> None:
@@ -236,7 +239,7 @@ class ReferenceRun:
 
     # ---- motion -------------------------------------------------------------------------
     def move(self, r: Robot) -> None:
-        x0, y0, th0, dx, dy = r.seg
+        x0, y0, th0, dx, dy, c0, s0 = r.seg
         if r.command in ("forward", "backward"):
             k = r.moves + 1
             sign = 1.0 if r.command == "forward" else -1.0
@@ -248,12 +251,18 @@ class ReferenceRun:
             if inside and clear:
                 r.moves = k
                 r.x, r.y = nx, ny
-        elif r.command == "left":
+        elif r.command in ("left", "right"):
+            # SPEC 2 from the segment start: the heading th0 +- m dtheta, and its direction (cos0, sin0)
+            # rotated by m dtheta (angle addition, as the kernels do)
             r.moves += 1
-            r.th = th0 + r.moves * self.dtheta
-        elif r.command == "right":
-            r.moves += 1
-            r.th = th0 - r.moves * self.dtheta
+            m = r.moves
+            cm, sm = math.cos(m * self.dtheta), math.sin(m * self.dtheta)
+            if r.command == "left":
+                r.th = th0 + m * self.dtheta
+                r.c, r.s = c0 * cm - s0 * sm, s0 * cm + c0 * sm
+            else:
+                r.th = th0 - m * self.dtheta
+                r.c, r.s = c0 * cm + s0 * sm, s0 * cm - c0 * sm
 
     def step(self) -> None:
         t = self.t

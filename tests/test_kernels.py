@@ -120,6 +120,28 @@ def test_whole_steps_never_overflows():
     assert K._centre_limit(10**6, 0.5, 0.5, vx, 0.0002214528, 1.0, 0.015, 1e-9) == int((0.485 - 1e-9) / 0.0002214528)
 
 
+def test_spin_heading_is_the_start_direction_rotated():
+    """Spin headings (SPEC 2, from the segment start) come from the start direction rotated by m * dtheta with a
+    per-run table; past the table the same values come from libm. Both agree with cos/sin of the heading angle
+    to rounding, for either turn direction, and a spin of 2 pi / dtheta steps comes back to the start."""
+    dtheta = 2.0 * 0.0276816 / 0.027 * 0.008
+    tab = K.spin_table(dtheta, K.SPIN_TABLE_STEPS)
+    th0 = 0.7
+    c0, s0 = np.cos(th0), np.sin(th0)
+    for m in (0, 1, 17, K.SPIN_TABLE_STEPS - 1, K.SPIN_TABLE_STEPS, 5000):
+        for left in (True, False):
+            c, s = K.spin_cos_sin(c0, s0, m, left, tab, dtheta)
+            th = th0 + m * dtheta if left else th0 - m * dtheta
+            assert abs(c - np.cos(th)) < 1e-13 and abs(s - np.sin(th)) < 1e-13, (m, left)
+    # the table and the libm path give the same rotation (a 1-entry table forces libm for every m >= 1)
+    short = K.spin_table(dtheta, 1)
+    for m in (1, 100, 255):
+        assert K.spin_cos_sin(c0, s0, m, True, tab, dtheta) == K.spin_cos_sin(c0, s0, m, True, short, dtheta)
+    full_turn = 2.0 * np.pi / dtheta
+    c, s = K.spin_cos_sin(c0, s0, int(round(full_turn)), True, tab, dtheta)
+    assert abs(np.arctan2(s, c) - th0) < dtheta
+
+
 def test_event_mode_equals_stepped_heading_90_degrees_particle():
     """The PSO particle (149, 1004, 62.16, 8) on seed 5 (a robot starts at exactly 90 degrees) took a
     wrapped, negative step count into the event kernel's CA fast path; a full 3600 s run now agrees."""
