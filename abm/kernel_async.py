@@ -343,6 +343,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     hy = np.empty((n, h_len))
     hxf = hx.reshape(n * h_len)  # the same memory, flat: the history fills store contiguously
     hyf = hy.reshape(n * h_len)
+    uh = uint64(h_len)  # flat index of (robot i, step t): i * h_len + (t & hmask), unsigned (no wraparound test)
     clock = np.zeros(n, np.int64)
     b_cnt = np.zeros(h_len, np.int64)
     b_sender = np.zeros((h_len, n), np.int64)
@@ -507,8 +508,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                             continue
                         ct = clock[i]
                         if ct > t:
-                            px = hx[i, t & hmask]
-                            py = hy[i, t & hmask]
+                            px = hxf[uint64(i) * uh + uint64(t & hmask)]
+                            py = hyf[uint64(i) * uh + uint64(t & hmask)]
                             lag_m = 0.0
                         else:
                             px = xs[i]
@@ -601,8 +602,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     clock[j] = t + k
                 if trig:  # the step into CA: no walk logic, no tick; the unchanged command moves the robot
                     t2 = t + k
-                    hx[j, t2 & hmask] = xs[j]
-                    hy[j, t2 & hmask] = ys[j]
+                    hxf[uint64(j) * uh + uint64(t2 & hmask)] = xs[j]
+                    hyf[uint64(j) * uh + uint64(t2 & hmask)] = ys[j]
                     ri[j, R_STEPPED] += 1
                     fsm[j] = CA
                     c = cmd[j]
@@ -646,8 +647,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                         continue
                     ct = clock[i]
                     if ct > t:
-                        px = hx[i, t & hmask]
-                        py = hy[i, t & hmask]
+                        px = hxf[uint64(i) * uh + uint64(t & hmask)]
+                        py = hyf[uint64(i) * uh + uint64(t & hmask)]
                         lag_m = 0.0
                     else:
                         px = xs[i]
@@ -696,8 +697,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                         continue
                     ct = clock[i]
                     if ct > t:
-                        px = hx[i, t & hmask]
-                        py = hy[i, t & hmask]
+                        px = hxf[uint64(i) * uh + uint64(t & hmask)]
+                        py = hyf[uint64(i) * uh + uint64(t & hmask)]
                     else:
                         px = xs[i]
                         py = ys[i]
@@ -733,8 +734,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     raise RuntimeError("the lowest-clock robot could not step (scheduler invariant)")
                 break
             first = False
-            hx[j, t & hmask] = xs[j]
-            hy[j, t & hmask] = ys[j]
+            hxf[uint64(j) * uh + uint64(t & hmask)] = xs[j]
+            hyf[uint64(j) * uh + uint64(t & hmask)] = ys[j]
 
             ri[j, R_STEPPED] += 1
             if st == CA:
