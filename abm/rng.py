@@ -45,6 +45,7 @@ def _ziggurat_tables(layers: int = 128, r: float = 3.442619855899, v: float = 9.
 
 
 ZIG_X, ZIG_RATIO, ZIG_R = _ziggurat_tables()
+ZIG_F = np.exp(-0.5 * ZIG_X * ZIG_X)  # the density (unnormalized) at each layer edge: one exp per wedge test
 _ZIG_MASK = np.uint64(len(ZIG_RATIO) - 1)
 
 
@@ -118,11 +119,9 @@ def _normal_zig_rest(base, u, i):
                 z = ZIG_R - x
                 if z <= Z_MAX:
                     return -z if u < 0.0 else z
-        else:  # wedge between layers i and i + 1
+        else:  # wedge between layers i and i + 1: a uniform height under the strip vs the density at x
             x = u * ZIG_X[i]
-            f0 = math.exp(-0.5 * (ZIG_X[i] * ZIG_X[i] - x * x))
-            f1 = math.exp(-0.5 * (ZIG_X[i + 1] * ZIG_X[i + 1] - x * x))
-            if f1 + uniform01(hb) * (f0 - f1) < 1.0:
+            if ZIG_F[i + 1] + uniform01(hb) * (ZIG_F[i] - ZIG_F[i + 1]) < math.exp(-0.5 * x * x):
                 return x
         a += 1
 
@@ -188,11 +187,9 @@ def py_normal_zig(base: int) -> float:
                 if z <= Z_MAX:
                     return -z if u < 0.0 else z
         else:
-            xi, xn = float(ZIG_X[i]), float(ZIG_X[i + 1])
-            x = u * xi
-            f0 = math.exp(-0.5 * (xi * xi - x * x))
-            f1 = math.exp(-0.5 * (xn * xn - x * x))
-            if f1 + py_uniform01(hb) * (f0 - f1) < 1.0:
+            x = u * float(ZIG_X[i])
+            f0, f1 = float(ZIG_F[i]), float(ZIG_F[i + 1])
+            if f1 + py_uniform01(hb) * (f0 - f1) < math.exp(-0.5 * x * x):
                 return x
         a += 1
 
