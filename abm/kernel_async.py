@@ -315,6 +315,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     inbox_white = np.zeros(n, np.int64)
     inbox_n = np.zeros(n, np.int64)
     ca_run = np.zeros(n, np.int64)
+    win_fail = np.full(n, -1, np.int64)  # the step at which robot j's walk window last failed on a neighbour
     ri = np.zeros((n, out_ri.shape[1]), np.int64)
     ri[:, R_FINAL] = -1
     ri[:, R_FIRST] = -1
@@ -502,6 +503,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     else:
                         k = _centre_limit(k, xs[j], ys[j], sdx, sdy, size_m, radius_m, eps)
                 k = min(k, limit - t)
+                if k > 0 and win_fail[j] == t:
+                    k = 0  # this very step failed on a neighbour before the last hand-over: a single step
                 if k > 0:
                     for i in range(n):
                         if i == j:
@@ -533,6 +536,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                             gap = min(gap, dist - 2.0 * radius_m - step_m - eps - lag_m)
                         if gap < 0.0:
                             k = 0
+                            win_fail[j] = t
                             break
                         k = min(k, whole_steps(gap / closing) + 1)
                     if k > 0:
