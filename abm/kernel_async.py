@@ -453,7 +453,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             trig = False
             if st == PAUSE and cmd[j] == STOP:
                 k = pause_ctr[j]
-            elif st == RW:
+            elif st == RW and win_fail[j] != t:  # (a window that failed on a neighbour is not retried at once)
                 # the walk segment that steps t, t + 1, ... continue (or start: a new wheel command takes effect
                 # at step t, from the current pose, exactly as the step itself would set it), up to and including
                 # the step that redraws the counters (the command is unchanged that step) and the observation tick
@@ -503,8 +503,6 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     else:
                         k = _centre_limit(k, xs[j], ys[j], sdx, sdy, size_m, radius_m, eps)
                 k = min(k, limit - t)
-                if k > 0 and win_fail[j] == t:
-                    k = 0  # this very step failed on a neighbour before the last hand-over: a single step
                 if k > 0:
                     for i in range(n):
                         if i == j:
