@@ -6,8 +6,8 @@ figures to trust on shared machines."""
 from __future__ import annotations
 
 import dataclasses
-import math
 import json
+import math
 import os
 import platform
 import subprocess
@@ -96,6 +96,10 @@ def swarm_scenario(cfg: RunConfig, n: int, duration_s: float) -> Scenario:
     return Scenario(arena, robot, cfg.comms, dataclasses.replace(cfg.sim, duration_s=duration_s), cfg.fitness)
 
 
+SWARM_MIN_ROBOT_STEPS = 2_000_000  # per swarm-size timing
+SWARM_MAX_SEEDS = 400
+
+
 def bench_swarm_sizes(cfg: RunConfig, sizes, duration_s: float, ctrl: ControllerConfig) -> list[dict]:
     """Single-threaded cost per robot-step as the swarm grows at constant density: the stepped kernel
     with its cell list (from K.CELL_MIN_ROBOTS robots on), without it (all-pairs loops), and
@@ -104,11 +108,15 @@ def bench_swarm_sizes(cfg: RunConfig, sizes, duration_s: float, ctrl: Controller
     variants = (("stepped", None), ("stepped", 10**9), ("events", None))
     for n in sizes:
         sc = swarm_scenario(cfg, int(n), duration_s)
-        row = {"robots": int(n), "arena_m": sc.arena.size_m, "steps": sc.n_steps}
+        # enough seeds for SWARM_MIN_ROBOT_STEPS per timing (one 20 s run of 4 robots lasts well under a
+        # millisecond: a single run's time was mostly noise)
+        n_seeds = max(1, min(SWARM_MAX_SEEDS, math.ceil(SWARM_MIN_ROBOT_STEPS / (n * sc.n_steps))))
+        seeds = list(range(1, 1 + n_seeds))
+        row = {"robots": int(n), "arena_m": sc.arena.size_m, "steps": sc.n_steps, "seeds": n_seeds}
         for (kernel, cells), key in zip(variants, ("stepped", "stepped_no_cells", "events")):
             simulate(sc, ctrl, [0], threads=1, kernel=kernel, cell_min_robots=cells)
-            t = _time(lambda: simulate(sc, ctrl, [1], threads=1, kernel=kernel, cell_min_robots=cells))
-            row[f"{key}_ns_per_robot_step"] = t / (n * sc.n_steps) * 1e9
+            t = _time(lambda: simulate(sc, ctrl, seeds, threads=1, kernel=kernel, cell_min_robots=cells))
+            row[f"{key}_ns_per_robot_step"] = t / (n * sc.n_steps * n_seeds) * 1e9
         row["ns_per_robot_step"] = row["stepped_ns_per_robot_step"]
         rows.append(row)
     for key in ("stepped", "stepped_no_cells", "events"):
@@ -121,17 +129,18 @@ def bench_swarm_sizes(cfg: RunConfig, sizes, duration_s: float, ctrl: Controller
 
 
 def format_swarm_table(rows: list[dict]) -> str:
-    head = (f"{'robots':>7} {'arena (m)':>10} {'stepped ns/rs':>14} {'vs first':>9} {'no cells ns/rs':>15} "
+    head = (f"{'robots':>7} {'arena (m)':>10} {'seeds':>6} {'stepped ns/rs':>14} {'vs first':>9} {'no cells ns/rs':>15} "
             f"{'vs first':>9} {'events ns/rs':>13} {'vs first':>9}")
     lines = [head, "-" * len(head)]
     for r in rows:
         lines.append(
-            f"{r['robots']:>7} {r['arena_m']:>10.3f} {r['stepped_ns_per_robot_step']:>14.1f} "
+            f"{r['robots']:>7} {r['arena_m']:>10.3f} {r.get('seeds', 1):>6} {r['stepped_ns_per_robot_step']:>14.1f} "
             f"{r['stepped_vs_first']:>8.2f}x {r['stepped_no_cells_ns_per_robot_step']:>15.1f} "
             f"{r['stepped_no_cells_vs_first']:>8.2f}x {r['events_ns_per_robot_step']:>13.1f} {r['events_vs_first']:>8.2f}x")
     from abm.kernel_async import ASYNC_MAX_ROBOTS
 
-    lines.append(f"(1 thread, constant density; ns/rs = nanoseconds per robot-step; stepped: cell list from "
+    lines.append(f"(1 thread, constant density, each timing over enough seeds for {SWARM_MIN_ROBOT_STEPS / 1e6:g} M "
+                 f"robot-steps (at most {SWARM_MAX_SEEDS}); ns/rs = nanoseconds per robot-step; stepped: cell list from "
                  f"{K.CELL_MIN_ROBOTS} robots on; events: per-robot clocks up to {ASYNC_MAX_ROBOTS} robots, the "
                  "stepped cell-list kernel above; radio broadcast stays O(n) per message)")
     return "\n".join(lines)
