@@ -3,7 +3,8 @@
 A noisy reading is clip(exact + noise_mm * z, 0, range) with |z| <= Z_MAX (abm.rng): RW's trigger
 (`front_below_d`) draws noise only for a front sensor whose exact reading lies within that band of
 d, where the noise can change the answer. (Lazily noising CA's ten readings was measured slower
-than reading them all, so CA reads all ten.)
+than reading them all, so CA reads all ten, except when its first rule, BACKWARD, already applies on
+the four front readings.)
 
 Credibility (`credible_change`): a PULL needs only whether p = I_theta(a, b) exceeds p_c or falls
 below 1 - p_c, and only on the side that would change the robot's decision. Beta(a, b) is
@@ -117,12 +118,15 @@ def front_below_d(L, i, x, y, c, s, xs, ys, n_bodies, size_m, radius_m, range_mm
 @njit(cache=True, _nrt=False)
 def ca_transition(L, i, x, y, c, s, xs, ys, n_bodies, size_m, radius_m, range_mm, noise_mm, step_k, d, readings):
     """CA's step: -1 to go back to RW (all of sensors 0..3 read > d), else `ca_command` on the ten
-    noisy readings (written into `readings`). Sensors 4..9 are read only when the robot stays in CA."""
+    noisy readings (written into `readings`). Sensors 4..9 are read only when the robot stays in CA and
+    does not back off (BACKWARD, the first rule, needs sensors 0..3 only)."""
     for k in range(4):
         e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, n_bodies, i, radius_m, range_mm)
         readings[k] = e if noise_mm == 0.0 else noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, k), range_mm)
     if readings[0] > d and readings[1] > d and readings[2] > d and readings[3] > d:
         return -1
+    if (readings[0] < d and readings[1] < d) or (readings[2] < d and readings[3] < d):
+        return BACKWARD  # the first rule needs only the front sensors (readings[4:] are left as they were)
     for k in range(4, L.shape[0]):
         e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, n_bodies, i, radius_m, range_mm)
         readings[k] = e if noise_mm == 0.0 else noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, k), range_mm)
