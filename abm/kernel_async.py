@@ -278,6 +278,9 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     r_rw = max(clear_m + radius_m, r_contact) + 1e-6
     r_ca = max(range_mm / 1000.0 + off_all + radius_m, r_contact) + 1e-6
     gap_m = clear_m + radius_m + eps
+    # "alone": no other robot within r_alone (+ its lag) of robot j, so no sensing, contact or window check of
+    # robot j can involve one: covers every reach above with a margin of a step
+    r_alone = max(max(r_ca, r_rw), gap_m + 2.0 * step_m) + 1e-6
 
     xs = x0.copy()
     ys = y0.copy()
@@ -409,6 +412,9 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
 
         # -- run robot j until it must wait for another
         first = True
+        # robot j is alone (see r_alone) at every step <= alone_until: the others' clocks and poses stay fixed
+        # while j runs, and each gap closes by at most two step lengths per step (j's move and i's)
+        alone_until = -1
         while True:
             t = clock[j]
             if t >= limit:
@@ -504,39 +510,40 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                         k = _centre_limit(k, xs[j], ys[j], sdx, sdy, size_m, radius_m, eps)
                 k = min(k, limit - t)
                 if k > 0:
-                    for i in range(n):
-                        if i == j:
-                            continue
-                        ct = clock[i]
-                        if ct > t:
-                            px = hxf[uint64(i) * uh + uint64(t & hmask)]
-                            py = hyf[uint64(i) * uh + uint64(t & hmask)]
-                            lag_m = 0.0
-                        else:
-                            px = xs[i]
-                            py = ys[i]
-                            lag_m = step_m * (t - ct)
-                        dx = px - xs[j]
-                        dy = py - ys[j]
-                        d2 = dx * dx + dy * dy
-                        closing = 2.0 * step_m if moving else step_m
-                        reach = gap_m + lag_m + closing * k
-                        if d2 > reach * reach:
-                            continue
-                        # where the neighbour is matters: only the four front rays (cut at d + band) can see it
-                        dist = math.sqrt(d2)
-                        if not moving:  # the robot frame turns: a point at distance dist moves dist * dtheta
-                            closing = step_m + (dist + step_m * k) * dtheta
-                        lx = dx * cos_th[j] + dy * sin_th[j]
-                        ly = dy * cos_th[j] - dx * sin_th[j]
-                        gap = front_body_gap_m(lx, ly, layout, thr_m) - radius_m - eps - lag_m
-                        if moving:  # and never blocked by it
-                            gap = min(gap, dist - 2.0 * radius_m - step_m - eps - lag_m)
-                        if gap < 0.0:
-                            k = 0
-                            win_fail[j] = t
-                            break
-                        k = min(k, whole_steps(gap / closing) + 1)
+                    if t + k > alone_until:  # else no robot can come within reach of the window
+                        for i in range(n):
+                            if i == j:
+                                continue
+                            ct = clock[i]
+                            if ct > t:
+                                px = hxf[uint64(i) * uh + uint64(t & hmask)]
+                                py = hyf[uint64(i) * uh + uint64(t & hmask)]
+                                lag_m = 0.0
+                            else:
+                                px = xs[i]
+                                py = ys[i]
+                                lag_m = step_m * (t - ct)
+                            dx = px - xs[j]
+                            dy = py - ys[j]
+                            d2 = dx * dx + dy * dy
+                            closing = 2.0 * step_m if moving else step_m
+                            reach = gap_m + lag_m + closing * k
+                            if d2 > reach * reach:
+                                continue
+                            # where the neighbour is matters: only the four front rays (cut at d + band) can see it
+                            dist = math.sqrt(d2)
+                            if not moving:  # the robot frame turns: a point at distance dist moves dist * dtheta
+                                closing = step_m + (dist + step_m * k) * dtheta
+                            lx = dx * cos_th[j] + dy * sin_th[j]
+                            ly = dy * cos_th[j] - dx * sin_th[j]
+                            gap = front_body_gap_m(lx, ly, layout, thr_m) - radius_m - eps - lag_m
+                            if moving:  # and never blocked by it
+                                gap = min(gap, dist - 2.0 * radius_m - step_m - eps - lag_m)
+                            if gap < 0.0:
+                                k = 0
+                                win_fail[j] = t
+                                break
+                            k = min(k, whole_steps(gap / closing) + 1)
                     if k > 0:
                         k_in = k
                         k = wall_trivial_steps(k, moving, blocked, xs[j], ys[j], cos_th[j], sin_th[j], sdx, sdy,
@@ -692,7 +699,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 reach = 0.0
             m_nb = 0
             blocked = False
-            if reach > 0.0:
+            if reach > 0.0 and t > alone_until:
                 r2 = reach * reach
                 for i in range(n):
                     if i == j:
@@ -731,6 +738,29 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                         ncx[m_nb] = px
                         ncy[m_nb] = py
                     m_nb += 1
+                if m_nb == 0 and not blocked:
+                    # how long robot j stays alone: gap_i = (distance - lag - r_alone) closes by <= 2 step_m a step
+                    q_alone = limit - t
+                    for i in range(n):
+                        if i == j:
+                            continue
+                        ct = clock[i]
+                        if ct > t:
+                            px = hxf[uint64(i) * uh + uint64(t & hmask)]
+                            py = hyf[uint64(i) * uh + uint64(t & hmask)]
+                            lag_m = 0.0
+                        else:
+                            px = xs[i]
+                            py = ys[i]
+                            lag_m = step_m * (t - ct)
+                        dx = xs[j] - px
+                        dy = ys[j] - py
+                        g = math.sqrt(dx * dx + dy * dy) - lag_m - r_alone - eps
+                        if g < 0.0:
+                            q_alone = -1
+                            break
+                        q_alone = min(q_alone, whole_steps(g / (2.0 * step_m)))
+                    alone_until = t + q_alone
             if blocked:
                 if first:
                     raise RuntimeError("the lowest-clock robot could not step (scheduler invariant)")
