@@ -744,15 +744,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     for i in range(n):
                         if i == j:
                             continue
-                        ct = clock[i]
-                        if ct > t:
-                            px = hxf[uint64(i) * uh + uint64(t & hmask)]
-                            py = hyf[uint64(i) * uh + uint64(t & hmask)]
-                            lag_m = 0.0
-                        else:
-                            px = xs[i]
-                            py = ys[i]
-                            lag_m = step_m * (t - ct)
+                        px, py, lag_m = _pose_at(i, t, clock[i], xs, ys, hx, hy, hmask, step_m)
                         dx = xs[j] - px
                         dy = ys[j] - py
                         g = math.sqrt(dx * dx + dy * dy) - lag_m - r_alone - eps
