@@ -208,6 +208,17 @@ def spin_cos_sin(c0, s0, m, left, tab, dtheta):
     return c0 * cm + s0 * sm, s0 * cm - c0 * sm
 
 
+@njit(cache=True, inline="always")
+def walk_redraw(walk_key_i, draw, s_max, turn_max):
+    """RW's redraw number `draw` of a robot (SPEC 4): forward count ~ U{0..s-1}, turn count ~ U{0..turn_max-1}
+    and the turn direction, from its walk stream (hashes 3 draw, 3 draw + 1, 3 draw + 2)."""
+    c3 = uint64(3 * draw)
+    fwd = int(rng.uniform01(rng.mix(walk_key_i, c3)) * s_max)
+    turn = int(rng.uniform01(rng.mix(walk_key_i, c3 + uint64(1))) * turn_max)
+    cmd = LEFT if rng.uniform01(rng.mix(walk_key_i, c3 + uint64(2))) < 0.5 else RIGHT
+    return fwd, turn, cmd
+
+
 @njit(cache=True)
 def whole_steps(x):
     """int(x) for a step count x >= 0 that may be huge (a distance over a rate near 0, e.g. a heading of
@@ -791,13 +802,7 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                         new_cmd = turn_cmd[i]
                         turn[i] -= 1
                     else:
-                        c3 = uint64(3 * draws[i])
-                        fwd[i] = int(rng.uniform01(rng.mix(walk_key[i], c3)) * s_max)
-                        turn[i] = int(rng.uniform01(rng.mix(walk_key[i], c3 + uint64(1))) * turn_max)
-                        if rng.uniform01(rng.mix(walk_key[i], c3 + uint64(2))) < 0.5:
-                            turn_cmd[i] = LEFT
-                        else:
-                            turn_cmd[i] = RIGHT
+                        fwd[i], turn[i], turn_cmd[i] = walk_redraw(walk_key[i], draws[i], s_max, turn_max)
                         draws[i] += 1
             elif st == CA:
                 act = ca_transition(layout, self_i, xs[i], ys[i], cos_th[i], sin_th[i], nbx, nby, m_nb, size_m, radius_m,

@@ -40,8 +40,8 @@ from abm.kernel import (CA, CF_ALPHA0, CF_BETA0, CF_D_MM, CF_P_C, CF_THETA, CI_F
                         D_TURN_MAX, OBS, P_COMM_RANGE, P_DROP, P_DTHETA, P_FLIP, P_FRONT_OFF, P_NOISE_MM, P_RADIUS,
                         P_RANGE_MM, P_SIZE, P_STEP, P_TILE, PAUSE, PULL, R_CA_LONGEST, R_CA_STEPS, R_DELIVERED,
                         R_DROPPED, R_FINAL, R_FIRST, R_FIRST_STEP, R_LAST_STEP, R_SENT, R_STEPPED, RW, SEND,
-                        _centre_limit, _read, check, front_body_gap_m, spin_cos_sin, spin_table, SPIN_TABLE_STEPS, observe, pull, simulate_run,
-                        wall_trivial_steps, whole_steps, write_outputs)
+                        SPIN_TABLE_STEPS, _centre_limit, _read, check, front_body_gap_m, observe, pull, simulate_run,
+                        spin_cos_sin, spin_table, walk_redraw, wall_trivial_steps, whole_steps, write_outputs)
 
 
 ASYNC_MAX_ROBOTS = 256
@@ -592,13 +592,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                             used = min(k, turn[j])
                             turn[j] -= used
                         if k > used:
-                            c3 = uint64(3 * draws[j])
-                            fwd[j] = int(rng.uniform01(rng.mix(walk_key[j], c3)) * s_max)
-                            turn[j] = int(rng.uniform01(rng.mix(walk_key[j], c3 + uint64(1))) * turn_max)
-                            if rng.uniform01(rng.mix(walk_key[j], c3 + uint64(2))) < 0.5:
-                                turn_cmd[j] = LEFT
-                            else:
-                                turn_cmd[j] = RIGHT
+                            fwd[j], turn[j], turn_cmd[j] = walk_redraw(walk_key[j], draws[j], s_max, turn_max)
                             draws[j] += 1
                         if phase[j] == 0 or k > tau - phase[j]:  # the last step was the observation tick
                             fsm[j] = PAUSE
@@ -788,13 +782,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                         new_cmd = turn_cmd[j]
                         turn[j] -= 1
                     else:
-                        c3 = uint64(3 * draws[j])
-                        fwd[j] = int(rng.uniform01(rng.mix(walk_key[j], c3)) * s_max)
-                        turn[j] = int(rng.uniform01(rng.mix(walk_key[j], c3 + uint64(1))) * turn_max)
-                        if rng.uniform01(rng.mix(walk_key[j], c3 + uint64(2))) < 0.5:
-                            turn_cmd[j] = LEFT
-                        else:
-                            turn_cmd[j] = RIGHT
+                        fwd[j], turn[j], turn_cmd[j] = walk_redraw(walk_key[j], draws[j], s_max, turn_max)
                         draws[j] += 1
             elif st == CA:
                 act = ca_transition(layout, -1, xs[j], ys[j], cos_th[j], sin_th[j], nbx, nby, m_nb, size_m, radius_m,
