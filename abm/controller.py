@@ -2,9 +2,11 @@
 
 A noisy reading is clip(exact + noise_mm * z, 0, range) with |z| <= Z_MAX (abm.rng): RW's trigger
 (`front_below_d`) draws noise only for a front sensor whose exact reading lies within that band of
-d, where the noise can change the answer. (Lazily noising CA's ten readings was measured slower
-than reading them all, so CA reads all ten, except when its first rule, BACKWARD, already applies on
-the four front readings.)
+d, where the noise can change the answer. CA (`ca_transition`) reads the four front sensors with
+their noise, then the others only as far as the first applying rule needs them: sensors 6..9 enter
+the rules only as "< d" and are noised only inside the band; sensors 4 and 5 only when s2 >= s3.
+(An earlier version that noised all ten readings lazily measured slower than reading them all; the front
+four, whose values are compared with each other, stay eager.)
 
 Credibility (`credible_change`): a PULL needs only whether p = I_theta(a, b) exceeds p_c or falls
 below 1 - p_c, and only on the side that would change the robot's decision. Beta(a, b) is
@@ -116,18 +118,54 @@ def front_below_d(L, i, x, y, c, s, xs, ys, n_bodies, size_m, radius_m, range_mm
 
 
 @njit(cache=True, _nrt=False)
+def _reads_below_d(L, k, x, y, c, s, xs, ys, n_bodies, i, size_m, radius_m, range_mm, noise_mm, step_k, d, band):
+    """Does sensor k read < d? Its noise is drawn only where it can change the answer (|noise| < band)."""
+    e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, n_bodies, i, radius_m, range_mm)
+    if e - band >= d:
+        return False
+    if e + band < d:
+        return True
+    if noise_mm == 0.0:
+        return e < d
+    return noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, k), range_mm) < d
+
+
+@njit(cache=True, _nrt=False)
 def ca_transition(L, i, x, y, c, s, xs, ys, n_bodies, size_m, radius_m, range_mm, noise_mm, step_k, d, readings):
-    """CA's step: -1 to go back to RW (all of sensors 0..3 read > d), else `ca_command` on the ten
-    noisy readings (written into `readings`). Sensors 4..9 are read only when the robot stays in CA and
-    does not back off (BACKWARD, the first rule, needs sensors 0..3 only)."""
+    """CA's step: -1 to go back to RW (all of sensors 0..3 read > d), else the command of `ca_command` on the
+    ten noisy readings. Sensors 0..3 are read with their noise (written into readings[0..3]); the others only
+    as far as the first rule that applies needs them: sensors 6..9 enter the rules only as "< d" (their
+    noise is drawn only where it can change that answer), sensors 4 and 5 only when s2 >= s3. The result
+    equals `ca_command` on all ten noisy readings (tests/test_fsm.py)."""
     for k in range(4):
         e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, n_bodies, i, radius_m, range_mm)
         readings[k] = e if noise_mm == 0.0 else noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, k), range_mm)
-    if readings[0] > d and readings[1] > d and readings[2] > d and readings[3] > d:
+    r0 = readings[0]
+    r1 = readings[1]
+    r2 = readings[2]
+    r3 = readings[3]
+    if r0 > d and r1 > d and r2 > d and r3 > d:
         return -1
-    if (readings[0] < d and readings[1] < d) or (readings[2] < d and readings[3] < d):
-        return BACKWARD  # the first rule needs only the front sensors (readings[4:] are left as they were)
-    for k in range(4, L.shape[0]):
-        e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, n_bodies, i, radius_m, range_mm)
-        readings[k] = e if noise_mm == 0.0 else noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, k), range_mm)
-    return ca_command(readings, d)
+    if (r0 < d and r1 < d) or (r2 < d and r3 < d):
+        return BACKWARD
+    band = noise_mm * rng.Z_MAX + 1e-6
+    for k in range(6, 8):
+        if _reads_below_d(L, k, x, y, c, s, xs, ys, n_bodies, i, size_m, radius_m, range_mm, noise_mm, step_k, d, band):
+            return LEFT
+    for k in range(8, 10):
+        if _reads_below_d(L, k, x, y, c, s, xs, ys, n_bodies, i, size_m, radius_m, range_mm, noise_mm, step_k, d, band):
+            return RIGHT
+    if r2 < r3:
+        return RIGHT
+    r4 = exact_reading_mm(L, 4, x, y, c, s, size_m, xs, ys, n_bodies, i, radius_m, range_mm)
+    r5 = exact_reading_mm(L, 5, x, y, c, s, size_m, xs, ys, n_bodies, i, radius_m, range_mm)
+    if noise_mm != 0.0:
+        r4 = noisy_reading_mm(r4, noise_mm, rng.sensor_normal(step_k, 4), range_mm)
+        r5 = noisy_reading_mm(r5, noise_mm, rng.sensor_normal(step_k, 5), range_mm)
+    if r4 < r5:
+        return RIGHT
+    if r3 < r2 or r5 < r4:
+        return LEFT
+    if r0 < r1:
+        return RIGHT
+    return LEFT

@@ -150,3 +150,40 @@ def test_hysteresis_delays_and_can_block_decisions():
     assert (first_h[both] - first_fast[both]).min() >= 17 * OPT_U_MINUS.tau
     # ... and with the improper prior a single observation is already credible (p = 0 or 1)
     assert first_fast.min() == OPT_U_MINUS.pause_steps + 6
+
+
+def test_ca_transition_equals_the_rules_on_all_ten_noisy_readings():
+    """ca_transition reads sensors 4..9 lazily (only where the first applying rule needs them, noise only where
+    it can change a "< d"); its command must be ca_command's on all ten noisy readings, or -1 (back to RW)."""
+    from abm import rng
+    from abm.controller import ca_transition
+    from abm.sensing import exact_reading_mm, noisy_reading_mm, sensor_layout
+
+    L = sensor_layout()
+    size, radius, rng_mm = 1.0, 0.015, 150.0
+    gen = np.random.default_rng(7)
+    seen = set()
+    for trial in range(6000):
+        noise = (0.0, 2.0, 20.0)[trial % 3]
+        d = float(gen.uniform(5.0, 145.0))
+        # near a wall or a corner, sometimes with other robots around
+        x, y = gen.uniform(radius, 0.2, 2)
+        if gen.random() < 0.5:
+            x, y = size - x, size - y
+        th = gen.uniform(-np.pi, np.pi)
+        c, s = np.cos(th), np.sin(th)
+        m = int(gen.integers(0, 3))
+        ang = gen.uniform(-np.pi, np.pi, m)
+        dist = gen.uniform(2 * radius + 1e-4, 0.12, m)
+        bx = np.concatenate([x + dist * np.cos(ang), np.zeros(1)])
+        by = np.concatenate([y + dist * np.sin(ang), np.zeros(1)])
+        key = np.uint64(rng.mix(np.uint64(trial), np.uint64(99)))
+        readings = np.zeros(10)
+        got = ca_transition(L, -1, x, y, c, s, bx, by, m, size, radius, rng_mm, noise, key, d, readings)
+        full = np.array([exact_reading_mm(L, k, x, y, c, s, size, bx, by, m, -1, radius, rng_mm) for k in range(10)])
+        if noise > 0.0:
+            full = np.array([noisy_reading_mm(full[k], noise, rng.sensor_normal(key, k), rng_mm) for k in range(10)])
+        want = -1 if (full[:4] > d).all() else K.ca_command(full, d)
+        assert got == want, (trial, x, y, th, d, noise, full)
+        seen.add(int(want))
+    assert seen == {-1, K.BACKWARD, K.LEFT, K.RIGHT}
