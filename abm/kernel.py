@@ -328,8 +328,9 @@ def _triggers(layout, need, x, y, c, s, size_m, range_mm, noise_mm, step_k, d, b
 def front_body_gap_m(lx, ly, layout, thr_m):
     """Distance from a point (robot frame: x forward, y left) to the nearest of the four front sensor
     rays cut at thr_m: a body of radius r centred farther than r + this cannot make a front sensor
-    read below thr_m (nor hold its origin)."""
-    g = math.inf
+    read below thr_m (nor hold its origin). One square root, of the smallest square (sqrt is correctly
+    rounded, hence monotone: the same value as the smallest of the four roots)."""
+    g2 = math.inf
     for q in range(4):
         wx = lx - layout[q, 0]
         wy = ly - layout[q, 1]
@@ -338,14 +339,14 @@ def front_body_gap_m(lx, ly, layout, thr_m):
         t = min(max(wx * ux + wy * uy, 0.0), thr_m)
         ex = wx - t * ux
         ey = wy - t * uy
-        g = min(g, math.sqrt(ex * ex + ey * ey))
-    return g
+        g2 = min(g2, ex * ex + ey * ey)
+    return math.sqrt(g2)
 
 
 @njit(cache=True, _nrt=False)
 def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
                        seg_x_i, seg_y_i, seg_c_i, seg_s_i, seg_k_i, dtheta, spin_tab, noise_key_i, t_first, d_mm, noise_mm,
-                       band_mm, range_mm, can_skip):
+                       band_mm, range_mm, can_skip, cont_from):
     """How many of the next k steps of an RW segment (neighbours already out of reach) read no front
     sensor below d.
 
@@ -356,7 +357,13 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
     in-band sensors are read at every step. Spins near a wall: each sensor's margin to each wall changes
     by at most (origin offset + thr) * dtheta per step, so steps are jumped while all margins stay
     positive, and only steps whose sensors may be inside the band are read exactly. The linear values
-    and margins only select what to read, with a margin far above their rounding error."""
+    and margins only select what to read, with a margin far above their rounding error.
+
+    Returns (steps, exits). A forward step that reads < d at m >= cont_from, followed by a CA step (the
+    robot moves on: command unchanged) that reads all four front sensors > d, is taken inside the window
+    when both lie before its last step: the robot is back in RW at m + 2 with the walk counters
+    untouched, and the window goes on; `exits` counts these (each is two steps without walk logic).
+    cont_from >= k (the stepped kernel) never does."""
     eps = 1e-9
     if not can_skip:
         # d + noise bound exceeds the range: an empty reading (range + noise) may read < d, so every
@@ -364,19 +371,20 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
         thr_m = math.inf
     wall = min(min(x, y), min(size_m - x, size_m - y)) - eps
     if wall >= clear_m + (step_m * k if moving else 0.0) and can_skip:
-        return k  # the centre stays farther than the front sensors' reach from every wall
+        return k, 0  # the centre stays farther than the front sensors' reach from every wall
     thr_f = thr_m + 1e-9
     m = 0
+    n_exit = 0  # CA steps that went straight back to RW (forward windows from step cont_from on)
     if blocked:  # standing still against a wall, heading fixed: the same exact readings at every step
         need = _front_in_band(layout, x, y, c, s, size_m, thr_f)
         if need == 0:
-            return k
+            return k, 0
         while m < k:
             if _triggers(layout, need, x, y, c, s, size_m, range_mm, noise_mm,
                          rng.step_key(noise_key_i, t_first + m), d_mm, band_mm):
-                return m
+                return m, 0
             m += 1
-        return k
+        return k, 0
     if moving:
         # per sensor and axis: wall distance along the ray at the first step, and its loss per step
         d00 = d01 = d10 = d11 = d20 = d21 = d30 = d31 = math.inf
@@ -440,6 +448,7 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
             # unless the noisy reading lies within 1e-6 mm of d (its error is below 1e-10 mm); there the
             # exact reading (the stepped kernel's arithmetic) does
             step_k = rng.step_key(noise_key_i, t_first + m)
+            hit = False
             for q in range(4):
                 if need & (1 << q) == 0:
                     continue
@@ -456,14 +465,56 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
                 if r_lin >= d_mm + 1e-6:
                     continue
                 if r_lin < d_mm - 1e-6:
-                    return m
+                    hit = True
+                    break
                 xm = seg_x_i + (seg_k_i + m) * vx
                 ym = seg_y_i + (seg_k_i + m) * vy
                 if noisy_reading_mm(wall_reading_mm(layout, q, xm, ym, c, s, size_m, range_mm), noise_mm, z,
                                     range_mm) < d_mm:
-                    return m
-            m += 1
-        return k
+                    hit = True
+                    break
+            if not hit:
+                m += 1
+                continue
+            # step m goes to CA with the command unchanged (the robot moves on). If step m + 1 (CA, moving on
+            # too) reads all four front sensors > d, the robot is back in RW at step m + 2 with its walk counters
+            # untouched: the window goes on (both steps are inside it: its neighbour and wall bounds hold, and
+            # the observation tick, at most at step k - 1, comes later)
+            m1 = m + 1
+            if m < cont_from or m1 + 1 >= k:
+                return m, n_exit
+            step_k = rng.step_key(noise_key_i, t_first + m1)
+            stays = False
+            for q in range(4):
+                if q == 0:
+                    da, ra, db, rb = d00, r00, d01, r01
+                elif q == 1:
+                    da, ra, db, rb = d10, r10, d11, r11
+                elif q == 2:
+                    da, ra, db, rb = d20, r20, d21, r21
+                else:
+                    da, ra, db, rb = d30, r30, d31, r31
+                lin = min(da - m1 * ra, db - m1 * rb)
+                if lin >= thr_f:
+                    continue  # reads >= d + band: > d whatever the noise
+                z = rng.sensor_normal(step_k, q) if noise_mm > 0.0 else 0.0
+                r_lin = noisy_reading_mm(min(lin * 1000.0, range_mm), noise_mm, z, range_mm)
+                if r_lin > d_mm + 1e-6:
+                    continue
+                if r_lin < d_mm - 1e-6:
+                    stays = True
+                    break
+                xm = seg_x_i + (seg_k_i + m1) * vx
+                ym = seg_y_i + (seg_k_i + m1) * vy
+                if not (noisy_reading_mm(wall_reading_mm(layout, q, xm, ym, c, s, size_m, range_mm), noise_mm, z,
+                                         range_mm) > d_mm):
+                    stays = True
+                    break
+            if stays:
+                return m, n_exit
+            n_exit += 1
+            m += 2
+        return k, n_exit
     # spin: the margin of a sensor to a wall (distance to it minus thr along the ray; < 0 in the band)
     # changes per step by at most (origin offset + thr) * dtheta, so steps are jumped while every margin
     # stays positive; steps that may be in the band are read exactly
@@ -482,11 +533,11 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
             need = _front_in_band(layout, x, y, ca, sa, size_m, thr_s)
             if need != 0 and _triggers(layout, need, x, y, ca, sa, size_m, range_mm, noise_mm,
                                        rng.step_key(noise_key_i, t_first + m), d_mm, band_mm):
-                return m
+                return m, 0
             m += 1
         if m < k:  # the heading at step m, exactly as the stepped kernel has it
             ca, sa = spin_cos_sin(seg_c_i, seg_s_i, seg_k_i + m, cmd_i == LEFT, spin_tab, dtheta)
-    return k
+    return k, 0
 
 
 @njit(cache=True, _nrt=False)
@@ -532,7 +583,7 @@ def trivial_steps(i, st, cmd_i, fwd_i, turn_i, turn_cmd_i, pause_i, phase_i, tau
         k = min(k, whole_steps(gap / closing) + 1)
     return wall_trivial_steps(k, moving, False, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
                               seg_x_i, seg_y_i, seg_c_i, seg_s_i, seg_k_i, dtheta, spin_tab, noise_key_i, t_first,
-                              d_mm, noise_mm, band_mm, range_mm, True)
+                              d_mm, noise_mm, band_mm, range_mm, True, k)[0]
 
 
 @njit(cache=True)

@@ -455,6 +455,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     continue
             # trivial stretches in closed form
             k = 0
+            n_exit = 0
             blocked = False
             trig = False
             if st == PAUSE and cmd[j] == STOP:
@@ -546,9 +547,12 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                             k = min(k, whole_steps(gap / closing) + 1)
                     if k > 0:
                         k_in = k
-                        k = wall_trivial_steps(k, moving, blocked, xs[j], ys[j], cos_th[j], sin_th[j], sdx, sdy,
-                                               c_seg, layout, size_m, step_m, thr_m, clear_m, sx, sy, sc, ss, sk, dtheta,
-                                               spin_tab, noise_key[j], t, d_mm, noise_mm, band_mm, range_mm, can_skip)
+                        # (in a forward window, a CA step that goes straight back to RW is taken inside it: from
+                        # step 1 on if the window starts a new segment, whose command the step before does not have)
+                        k, n_exit = wall_trivial_steps(k, moving, blocked, xs[j], ys[j], cos_th[j], sin_th[j], sdx, sdy,
+                                                       c_seg, layout, size_m, step_m, thr_m, clear_m, sx, sy, sc, ss, sk,
+                                                       dtheta, spin_tab, noise_key[j], t, d_mm, noise_mm, band_mm,
+                                                       range_mm, can_skip, 1 if new_seg else 0)
                         # step t + k reads < d (walls only: the neighbours are out of reach for all k_in steps), so
                         # it goes to CA with its wheel command unchanged: known here, unless that command is one
                         # the window did not bound (a new segment that never started, other than a stop)
@@ -584,14 +588,21 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                             c_new, s_new = spin_cos_sin(seg_c[j], seg_s[j], seg_k[j], cmd[j] == LEFT, spin_tab, dtheta)
                             cos_th[j] = c_new
                             sin_th[j] = s_new
-                        # the walk counters: the segment's steps, then (if reached) the step that redraws them
+                        # the walk counters: the segment's steps, then (if reached) the step that redraws them; each
+                        # CA step that went straight back to RW, and the step into it, leave them untouched
+                        k_walk = k - 2 * n_exit
+                        if n_exit > 0:
+                            ri[j, R_STEPPED] += 2 * n_exit
+                            ri[j, R_CA_STEPS] += n_exit
+                            if ri[j, R_CA_LONGEST] < 1:
+                                ri[j, R_CA_LONGEST] = 1
                         if fwd[j] > 0:
-                            used = min(k, fwd[j])
+                            used = min(k_walk, fwd[j])
                             fwd[j] -= used
                         else:
-                            used = min(k, turn[j])
+                            used = min(k_walk, turn[j])
                             turn[j] -= used
-                        if k > used:
+                        if k_walk > used:
                             fwd[j], turn[j], turn_cmd[j] = walk_redraw(walk_key[j], draws[j], s_max, turn_max)
                             draws[j] += 1
                         if phase[j] == 0 or k > tau - phase[j]:  # the last step was the observation tick
