@@ -548,11 +548,14 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     if k > 0:
                         k_in = k
                         # (in a forward window, a CA step that goes straight back to RW is taken inside it: from
-                        # step 1 on if the window starts a new segment, whose command the step before does not have)
+                        # step 1 on if the window starts a new segment, whose command the step before does not have;
+                        # computed before the call: a conditional among the arguments defeats numba's pruning of
+                        # the reference counts around the call)
+                        cont_from = 1 if new_seg else 0
                         k, n_exit = wall_trivial_steps(k, moving, blocked, xs[j], ys[j], cos_th[j], sin_th[j], sdx, sdy,
                                                        c_seg, layout, size_m, step_m, thr_m, clear_m, sx, sy, sc, ss, sk,
                                                        dtheta, spin_tab, noise_key[j], t, d_mm, noise_mm, band_mm,
-                                                       range_mm, can_skip, 1 if new_seg else 0)
+                                                       range_mm, can_skip, cont_from)
                         # step t + k reads < d (walls only: the neighbours are out of reach for all k_in steps), so
                         # it goes to CA with its wheel command unchanged: known here, unless that command is one
                         # the window did not bound (a new segment that never started, other than a stop)
