@@ -343,6 +343,51 @@ def front_body_gap_m(lx, ly, layout, thr_m):
     return math.sqrt(g2)
 
 
+@njit(cache=True, inline="always")
+def _band_steps(d0, r, thr_f, k):
+    """Steps m in [lo, hi) within [0, k) at which a wall distance along a ray, d0 - m * r (m forward steps
+    on), may be below thr_f: a superset (one step wider), since these only select what is read."""
+    if r > 0.0:
+        if d0 < thr_f:
+            return 0, k
+        return min(whole_steps((d0 - thr_f) / r), k), k
+    if r < 0.0:
+        if d0 >= thr_f:
+            return k, k
+        return 0, min(whole_steps((thr_f - d0) / -r) + 2, k)
+    if d0 < thr_f:
+        return 0, k
+    return k, k
+
+
+@njit(cache=True, inline="always")
+def _band_at(m, lo, hi, bit, need, end):
+    """Adds `bit` to need if step m lies in [lo, hi); lowers `end` to the next step where that may change."""
+    if lo < hi:
+        if lo <= m < hi:
+            return need | bit, min(end, hi)
+        if lo > m:
+            return need, min(end, lo)
+    return need, end
+
+
+@njit(cache=True, inline="always")
+def _band_reads_below(layout, q, m, da, ra, db, rb, step_k, seg_x_i, seg_y_i, seg_k_i, vx, vy, c, s, size_m, d_mm,
+                      noise_mm, range_mm):
+    """Forward step m of a walk window: does front sensor q (wall distances along its ray da - m ra, db - m rb)
+    read < d? The linear value decides unless the noisy reading lies within 1e-6 mm of d; there the exact
+    reading (the stepped kernel's arithmetic, at the pose of step m) does."""
+    z = rng.sensor_normal(step_k, q) if noise_mm > 0.0 else 0.0
+    r_lin = noisy_reading_mm(min(min(da - m * ra, db - m * rb) * 1000.0, range_mm), noise_mm, z, range_mm)
+    if r_lin >= d_mm + 1e-6:
+        return False
+    if r_lin < d_mm - 1e-6:
+        return True
+    xm = seg_x_i + (seg_k_i + m) * vx
+    ym = seg_y_i + (seg_k_i + m) * vy
+    return noisy_reading_mm(wall_reading_mm(layout, q, xm, ym, c, s, size_m, range_mm), noise_mm, z, range_mm) < d_mm
+
+
 @njit(cache=True, _nrt=False)
 def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, size_m, step_m, thr_m, clear_m,
                        seg_x_i, seg_y_i, seg_c_i, seg_s_i, seg_k_i, dtheta, spin_tab, noise_key_i, t_first, d_mm, noise_mm,
@@ -351,9 +396,11 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
     sensor below d.
 
     Forward: each front sensor's wall distance along its ray shrinks linearly with the step count, so
-    steps where all are above the noise band (d + bound) are skipped in closed form; at a step inside
-    the band only the sensors in it are read, exactly (walls only, the same arithmetic as the stepped
-    kernel) with their counter-based noise. A forward segment blocked by a wall stands still: its
+    the steps at which a sensor may be inside the noise band (d + bound) form intervals known in closed
+    form (`_band_steps`); steps outside every interval are skipped, and a stretch with one sensor in the
+    band (most) is read in a tight loop of that sensor alone. At a step inside the band only the sensors
+    in it are read, exactly (walls only, the same arithmetic as the stepped kernel) with their
+    counter-based noise. A forward segment blocked by a wall stands still: its
     in-band sensors are read at every step. Spins near a wall: each sensor's margin to each wall changes
     by at most (origin offset + thr) * dtheta per step, so steps are jumped while all margins stay
     positive, and only steps whose sensors may be inside the band are read exactly. The linear values
@@ -414,44 +461,35 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
                 d20, r20, d21, r21 = dx_, rx_, dy_, ry_
             else:
                 d30, r30, d31, r31 = dx_, rx_, dy_, ry_
+        la0, ha0 = _band_steps(d00, r00, thr_f, k)
+        lb0, hb0 = _band_steps(d01, r01, thr_f, k)
+        la1, ha1 = _band_steps(d10, r10, thr_f, k)
+        lb1, hb1 = _band_steps(d11, r11, thr_f, k)
+        la2, ha2 = _band_steps(d20, r20, thr_f, k)
+        lb2, hb2 = _band_steps(d21, r21, thr_f, k)
+        la3, ha3 = _band_steps(d30, r30, thr_f, k)
+        lb3, hb3 = _band_steps(d31, r31, thr_f, k)
         while m < k:
+            # the sensors that may be in the band at step m, and the next step at which that set may change
             need = 0
-            for q in range(4):
-                if q == 0:
-                    da, ra, db, rb = d00, r00, d01, r01
-                elif q == 1:
-                    da, ra, db, rb = d10, r10, d11, r11
-                elif q == 2:
-                    da, ra, db, rb = d20, r20, d21, r21
-                else:
-                    da, ra, db, rb = d30, r30, d31, r31
-                if da - m * ra < thr_f or db - m * rb < thr_f:
-                    need |= 1 << q
+            end = k
+            need, end = _band_at(m, la0, ha0, 1, need, end)
+            need, end = _band_at(m, lb0, hb0, 1, need, end)
+            need, end = _band_at(m, la1, ha1, 2, need, end)
+            need, end = _band_at(m, lb1, hb1, 2, need, end)
+            need, end = _band_at(m, la2, ha2, 4, need, end)
+            need, end = _band_at(m, lb2, hb2, 4, need, end)
+            need, end = _band_at(m, la3, ha3, 8, need, end)
+            need, end = _band_at(m, lb3, hb3, 8, need, end)
             if need == 0:  # no sensor in the band: jump to the first step at which one may enter it
-                jump = k - m
-                for q in range(4):
-                    if q == 0:
-                        da, ra, db, rb = d00, r00, d01, r01
-                    elif q == 1:
-                        da, ra, db, rb = d10, r10, d11, r11
-                    elif q == 2:
-                        da, ra, db, rb = d20, r20, d21, r21
-                    else:
-                        da, ra, db, rb = d30, r30, d31, r31
-                    if ra > 0.0:
-                        jump = min(jump, whole_steps((da - m * ra - thr_f) / ra) + 1)
-                    if rb > 0.0:
-                        jump = min(jump, whole_steps((db - m * rb - thr_f) / rb) + 1)
-                m += jump
+                m = end
                 continue
-            # a step inside the band: does an in-band sensor read < d? The linear wall distance decides
-            # unless the noisy reading lies within 1e-6 mm of d (its error is below 1e-10 mm); there the
-            # exact reading (the stepped kernel's arithmetic) does
-            step_k = rng.step_key(noise_key_i, t_first + m)
-            hit = False
-            for q in range(4):
-                if need & (1 << q) == 0:
-                    continue
+            # steps m .. end - 1 inside the band: does an in-band sensor read < d? The linear wall distance
+            # decides unless the noisy reading lies within 1e-6 mm of d (its error is below 1e-10 mm); there
+            # the exact reading (the stepped kernel's arithmetic) does
+            hit = end
+            if need & (need - 1) == 0:  # one sensor (most steps): its own tight loop
+                q = 0 if need == 1 else (1 if need == 2 else (2 if need == 4 else 3))
                 if q == 0:
                     da, ra, db, rb = d00, r00, d01, r01
                 elif q == 1:
@@ -460,22 +498,37 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
                     da, ra, db, rb = d20, r20, d21, r21
                 else:
                     da, ra, db, rb = d30, r30, d31, r31
-                z = rng.sensor_normal(step_k, q) if noise_mm > 0.0 else 0.0
-                r_lin = noisy_reading_mm(min(min(da - m * ra, db - m * rb) * 1000.0, range_mm), noise_mm, z, range_mm)
-                if r_lin >= d_mm + 1e-6:
-                    continue
-                if r_lin < d_mm - 1e-6:
-                    hit = True
-                    break
-                xm = seg_x_i + (seg_k_i + m) * vx
-                ym = seg_y_i + (seg_k_i + m) * vy
-                if noisy_reading_mm(wall_reading_mm(layout, q, xm, ym, c, s, size_m, range_mm), noise_mm, z,
-                                    range_mm) < d_mm:
-                    hit = True
-                    break
-            if not hit:
-                m += 1
+                for mm in range(m, end):
+                    if _band_reads_below(layout, q, mm, da, ra, db, rb, rng.step_key(noise_key_i, t_first + mm),
+                                         seg_x_i, seg_y_i, seg_k_i, vx, vy, c, s, size_m, d_mm, noise_mm, range_mm):
+                        hit = mm
+                        break
+            else:
+                for mm in range(m, end):
+                    step_k = rng.step_key(noise_key_i, t_first + mm)
+                    found = False
+                    for q in range(4):
+                        if need & (1 << q) == 0:
+                            continue
+                        if q == 0:
+                            da, ra, db, rb = d00, r00, d01, r01
+                        elif q == 1:
+                            da, ra, db, rb = d10, r10, d11, r11
+                        elif q == 2:
+                            da, ra, db, rb = d20, r20, d21, r21
+                        else:
+                            da, ra, db, rb = d30, r30, d31, r31
+                        if _band_reads_below(layout, q, mm, da, ra, db, rb, step_k, seg_x_i, seg_y_i, seg_k_i, vx,
+                                             vy, c, s, size_m, d_mm, noise_mm, range_mm):
+                            found = True
+                            break
+                    if found:
+                        hit = mm
+                        break
+            if hit == end:
+                m = end
                 continue
+            m = hit
             # step m goes to CA with the command unchanged (the robot moves on). If step m + 1 (CA, moving on
             # too) reads all four front sensors > d, the robot is back in RW at step m + 2 with its walk counters
             # untouched: the window goes on (both steps are inside it: its neighbour and wall bounds hold, and
