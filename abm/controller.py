@@ -117,7 +117,7 @@ def front_below_d(L, i, x, y, c, s, xs, ys, n_bodies, size_m, radius_m, range_mm
     return False
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always")
 def _reads_below_d(L, k, x, y, c, s, xs, ys, n_bodies, i, size_m, radius_m, range_mm, noise_mm, step_k, d, band):
     """Does sensor k read < d? Its noise is drawn only where it can change the answer (|noise| < band)."""
     e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, n_bodies, i, radius_m, range_mm)
