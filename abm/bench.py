@@ -54,6 +54,9 @@ def _reference_module():
     return reference
 
 
+SINGLE_REPEAT = 3  # single-threaded timings per kernel: the best is reported
+
+
 def bench_kernel(cfg: RunConfig, ctrl: ControllerConfig, n_runs: int, ref_duration_s: float) -> dict:
     sc = Scenario.from_config(cfg)
     n, steps = sc.robot.n, sc.n_steps
@@ -61,10 +64,13 @@ def bench_kernel(cfg: RunConfig, ctrl: ControllerConfig, n_runs: int, ref_durati
     seeds = list(range(n_runs))
     for kernel in ("stepped", "events"):
         simulate(sc, ctrl, [0], threads=1, kernel=kernel)  # compile / load cache
-    single = _time(lambda: simulate(sc, ctrl, seeds, threads=1, kernel="stepped"))
-    t0 = time.perf_counter()
+    # single-threaded: best of SINGLE_REPEAT timings of each kernel (the machines are shared: a timing
+    # is only ever slowed down by others), taken in turns so both see the same machine
+    single = events = float("inf")
+    for _ in range(SINGLE_REPEAT):
+        single = min(single, _time(lambda: simulate(sc, ctrl, seeds, threads=1, kernel="stepped")))
+        events = min(events, _time(lambda: simulate(sc, ctrl, seeds, threads=1, kernel="events")))
     ev = simulate(sc, ctrl, seeds, threads=1, kernel="events")
-    events = time.perf_counter() - t0
     n_batch = n_runs * cores
     batched = _time(lambda: simulate(sc, ctrl, list(range(n_batch)), threads=cores, kernel="stepped"))
     row = {
@@ -169,8 +175,9 @@ def format_table(rows: list[dict], startup_s: float) -> str:
             f"{r.get('kernel_vs_reference', float('nan')):>10.0f}x {r['events_s_per_run_1thread']:>13.3f} "
             f"{r['events_vs_stepped']:>10.2f}x {r['events_share_stepped']:>9.2f}")
     lines.append(f"second-process start-up with warm numba cache: {startup_s:.2f} s "
-                 f"(cores: {numba.config.NUMBA_NUM_THREADS}; Mrs/s = million robot-steps per second; 'ev' = "
-                 "sim.kernel=events, 'ev share' = robot-steps it still takes one by one)")
+                 f"(cores: {numba.config.NUMBA_NUM_THREADS}; Mrs/s = million robot-steps per second; 1T = one thread, "
+                 f"best of {SINGLE_REPEAT} timings; 'ev' = sim.kernel=events, 'ev share' = robot-steps it still takes "
+                 "one by one)")
     return "\n".join(lines)
 
 
