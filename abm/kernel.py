@@ -229,7 +229,7 @@ def whole_steps(x):
     return int(min(x, 1099511627776.0))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _centre_limit(k, x, y, vx, vy, size_m, radius_m, eps):
     """Cap k so that k forward moves of (vx, vy) keep the centre inside [r, L - r]^2 (none is blocked)."""
     if vx < 0.0:
