@@ -115,7 +115,7 @@ def fill_line(hxf, hyf, i, t, k, hmask, x0, y0, k0, dx, dy):
         hyf[o + uint64(m)] = y0 + (k0 + n1 + m) * dy
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always")
 def _pose_at(i, t, ct, xs, ys, hx, hy, hmask, step_m):
     """Robot i's position at the start of step t as far as it is known, and how far it may be from it:
     from the history if its clock ct is past t, else its current position, one step length per step of lag."""
