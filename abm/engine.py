@@ -62,7 +62,7 @@ KERNELS = ("events", "stepped")
 
 
 def _dims(sc: Scenario, controllers, series_every: int, dec_cap: int, msg_cap: int, readings: bool, kernel: str,
-          cell_min_robots: int | None = None):
+          cell_min_robots: int | None = None, chunks: int = 1):
     turn = {int(c.turn_steps_max) for c in controllers}
     pause = {int(c.pause_steps) for c in controllers}
     if len(turn) != 1 or len(pause) != 1:
@@ -80,6 +80,7 @@ def _dims(sc: Scenario, controllers, series_every: int, dec_cap: int, msg_cap: i
     d[K.D_READINGS] = int(readings)
     d[K.D_EVENTS] = int(kernel == "events")
     d[K.D_CELL_MIN] = K.CELL_MIN_ROBOTS if cell_min_robots is None else int(cell_min_robots)
+    d[K.D_CHUNKS] = max(1, int(chunks))
     return d
 
 
@@ -119,10 +120,12 @@ def simulate(scenario: Scenario, controllers: list[ControllerConfig] | Controlle
     dec_cap = int(sc.sim.decisions_capacity)
     n_threads = numba.config.NUMBA_NUM_THREADS if threads is None else int(threads)
     previous = numba.get_num_threads()
-    numba.set_num_threads(max(1, min(n_threads, numba.config.NUMBA_NUM_THREADS)))
+    used_threads = max(1, min(n_threads, numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(used_threads)
     try:
         while True:
-            dims = _dims(sc, controllers, every, dec_cap, msg_capacity, record_readings, kernel, cell_min_robots)
+            dims = _dims(sc, controllers, every, dec_cap, msg_capacity, record_readings, kernel, cell_min_robots,
+                         used_threads)
             out_ri = np.zeros((b, n, K.N_RI), np.int64)
             out_rf = np.zeros((b, n, K.N_RF))
             dec_step = np.zeros((b, n, dec_cap), np.int64)

@@ -35,9 +35,9 @@ from abm.betainc import betainc
 from abm.sensing import exact_reading_mm, noisy_reading_mm
 from abm.controller import (BACKWARD, FORWARD, LEFT, RIGHT, SIDE_NONE, STOP, ca_transition, front_below_d,
                             front_clear)
-from abm.kernel import (CA, CF_ALPHA0, CF_BETA0, CF_D_MM, CF_P_C, CF_THETA, CI_FEEDBACK, CI_H, CI_S, CI_TAU, D_DEC_CAP,
-                        D_EVENTS, D_LATENCY, D_MSG_CAP, D_N, D_PAUSE, D_READINGS, D_SERIES_EVERY, D_STEPS, D_TILES,
-                        D_TURN_MAX, OBS, P_COMM_RANGE, P_DROP, P_DTHETA, P_FLIP, P_FRONT_OFF, P_NOISE_MM, P_RADIUS,
+from abm.kernel import (CA, CF_ALPHA0, CF_BETA0, CF_D_MM, CF_P_C, CF_THETA, CI_FEEDBACK, CI_H, CI_S, CI_TAU, D_CHUNKS,
+                        D_DEC_CAP, D_EVENTS, D_LATENCY, D_MSG_CAP, D_N, D_PAUSE, D_READINGS, D_SERIES_EVERY, D_STEPS,
+                        D_TILES, D_TURN_MAX, OBS, P_COMM_RANGE, P_DROP, P_DTHETA, P_FLIP, P_FRONT_OFF, P_NOISE_MM, P_RADIUS,
                         P_RANGE_MM, P_SIZE, P_STEP, P_TILE, PAUSE, PULL, R_CA_LONGEST, R_CA_STEPS, R_DELIVERED,
                         R_DROPPED, R_FINAL, R_FIRST, R_FIRST_STEP, R_LAST_STEP, R_SENT, R_STEPPED, RW, SEND,
                         SPIN_TABLE_STEPS, _centre_limit, _read, check, front_body_gap_m, observe, pull, simulate_run,
@@ -234,8 +234,10 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
 @njit(cache=True)
 def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correct,
                        out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
-                       ser_cov, ser_read, msg_log, msg_count):
-    """One run (radio latency 1, unlimited range, no message log); same outputs as `kernel.simulate_run`."""
+                       ser_cov, ser_read, msg_log, msg_count, hx, hy, b_sender, b_seq, b_val):
+    """One run (radio latency 1, unlimited range, no message log); same outputs as `kernel.simulate_run`.
+    hx, hy [n, history_length(n)] and b_sender, b_seq, b_val [history_length(n), n] are scratch (`workspace`):
+    their contents on entry do not matter (nothing is read before this run writes it)."""
     n = dims[D_N]
     n_tiles = dims[D_TILES]
     n_steps = dims[D_STEPS]
@@ -343,16 +345,11 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     # clocks, pose history (start-of-step positions) and per-step send buckets
     h_len = history_length(n)
     hmask = h_len - 1
-    hx = np.empty((n, h_len))
-    hy = np.empty((n, h_len))
     hxf = hx.reshape(n * h_len)  # the same memory, flat: the history fills store contiguously
     hyf = hy.reshape(n * h_len)
     uh = uint64(h_len)  # flat index of (robot i, step t): i * h_len + (t & hmask), unsigned (no wraparound test)
     clock = np.zeros(n, np.int64)
-    b_cnt = np.zeros(h_len, np.int64)
-    b_sender = np.zeros((h_len, n), np.int64)
-    b_seq = np.zeros((h_len, n), np.int64)
-    b_val = np.zeros((h_len, n), np.int64)
+    b_cnt = np.zeros(h_len, np.int64)  # (the buckets' entries beyond b_cnt are never read)
     absorbed = 0  # sends of steps < absorbed are in the inboxes
     # neighbours of the executing robot: start-of-step poses (sensing) and contact poses
     nbx = np.zeros(n)
@@ -885,6 +882,16 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     return covered
 
 
+@njit(cache=True)
+def workspace(n_chunks, n):
+    """Per-chunk scratch of `simulate_run_async` (pose history rings and send buckets, some MB for large
+    swarms), allocated once per batch: allocated per run, their fresh pages cost more than a short run of
+    a small swarm (20 robots x 20 s: 34 instead of 11 ns per robot-step, measured)."""
+    h_len = history_length(n)
+    return (np.empty((n_chunks, n, h_len)), np.empty((n_chunks, n, h_len)), np.empty((n_chunks, h_len, n), np.int64),
+            np.empty((n_chunks, h_len, n), np.int64), np.empty((n_chunks, h_len, n), np.int64))
+
+
 @njit(parallel=True, cache=True)
 def simulate_batch(white, x0, y0, th0, run_keys, ci, cf, phys, dims, layout, correct,
                    out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
@@ -893,22 +900,28 @@ def simulate_batch(white, x0, y0, th0, run_keys, ci, cf, phys, dims, layout, cor
     no message log, at most ASYNC_MAX_ROBOTS robots), else `kernel.simulate_run`: in its synchronous
     event mode, or for larger swarms time-stepped with its cell list (the asynchronous kernel's
     neighbour bookkeeping is O(n) per executed step: measured faster than the cell-list kernel up to
-    about 300 robots, slower beyond)."""
+    about 300 robots, slower beyond). The runs are dealt to dims[D_CHUNKS] chunks (the threads; run b to
+    chunk b % chunks), each with its own `workspace`; every run's result depends on its inputs only."""
     big = dims[D_N] > ASYNC_MAX_ROBOTS
     use_async = (not big) and dims[D_LATENCY] == 1 and phys[P_COMM_RANGE] == math.inf and dims[D_MSG_CAP] == 0
     dims_run = dims.copy()
     if big:
         dims_run[D_EVENTS] = 0
-    for b in prange(white.shape[0]):
-        if use_async:
-            out_covered[b] = simulate_run_async(
-                white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims_run, layout, correct[b],
-                out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
-                ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1],
-            )
-        else:
-            out_covered[b] = simulate_run(
-                white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims_run, layout, correct[b],
-                out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
-                ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1],
-            )
+    n_runs = white.shape[0]
+    n_chunks = max(1, min(dims[D_CHUNKS], n_runs))
+    ws_hx, ws_hy, ws_bs, ws_bq, ws_bv = workspace(n_chunks if use_async else 1, dims[D_N] if use_async else 1)
+    for c in prange(n_chunks):
+        for b in range(c, n_runs, n_chunks):
+            if use_async:
+                out_covered[b] = simulate_run_async(
+                    white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims_run, layout, correct[b],
+                    out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
+                    ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1],
+                    ws_hx[c], ws_hy[c], ws_bs[c], ws_bq[c], ws_bv[c],
+                )
+            else:
+                out_covered[b] = simulate_run(
+                    white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims_run, layout, correct[b],
+                    out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
+                    ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1],
+                )
