@@ -101,22 +101,6 @@ def front_clear(i, x, y, xs, ys, n_bodies, size_m, clear_m, clear_robot2):
     return True
 
 
-@njit(cache=True, _nrt=False)
-def front_below_d(L, i, x, y, c, s, xs, ys, n_bodies, size_m, radius_m, range_mm, noise_mm, step_k, d, band):
-    """RW's trigger: does any of sensors 0..3 read < d? Noise only where it can change the answer."""
-    for k in range(4):
-        e = exact_reading_mm(L, k, x, y, c, s, size_m, xs, ys, n_bodies, i, radius_m, range_mm)
-        if e - band >= d:
-            continue
-        if e + band < d:
-            return True
-        if noise_mm > 0.0 and noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, k), range_mm) < d:
-            return True
-        if noise_mm == 0.0 and e < d:
-            return True
-    return False
-
-
 @njit(cache=True, inline="always")
 def _reads_below_d(L, k, x, y, c, s, xs, ys, n_bodies, i, size_m, radius_m, range_mm, noise_mm, step_k, d, band):
     """Does sensor k read < d? Its noise is drawn only where it can change the answer (|noise| < band)."""
@@ -128,6 +112,15 @@ def _reads_below_d(L, k, x, y, c, s, xs, ys, n_bodies, i, size_m, radius_m, rang
     if noise_mm == 0.0:
         return e < d
     return noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, k), range_mm) < d
+
+
+@njit(cache=True, _nrt=False)
+def front_below_d(L, i, x, y, c, s, xs, ys, n_bodies, size_m, radius_m, range_mm, noise_mm, step_k, d, band):
+    """RW's trigger: does any of sensors 0..3 read < d? Noise only where it can change the answer."""
+    for k in range(4):
+        if _reads_below_d(L, k, x, y, c, s, xs, ys, n_bodies, i, size_m, radius_m, range_mm, noise_mm, step_k, d, band):
+            return True
+    return False
 
 
 @njit(cache=True, _nrt=False)
