@@ -54,6 +54,33 @@ def _betacf(a, b, x):
     return h
 
 
+_STIRLING_MIN = 20.0  # from here the Stirling series below is exact to ~1e-15 (next term 1 / (1188 z^9))
+
+
+@njit(cache=True)
+def _stirling_corr(z):
+    """lgamma(z) - ((z - 1/2) log z - z + log(2 pi) / 2), for z >= _STIRLING_MIN."""
+    z2 = 1.0 / (z * z)
+    return (1.0 / 12.0 - z2 * (1.0 / 360.0 - z2 * (1.0 / 1260.0 - z2 / 1680.0))) / z
+
+
+@njit(cache=True)
+def _lgamma_shift(z, s):
+    """lgamma(z + s) - lgamma(z) for z >= _STIRLING_MIN, s >= 0, without the cancellation of the two
+    lgammas when s << z (a = 0.001, b = 47246: lgamma's 5e-11 rounding made I_x off by 1.1e-10)."""
+    return (z - 0.5) * math.log1p(s / z) + s * math.log(z + s) - s + _stirling_corr(z + s) - _stirling_corr(z)
+
+
+@njit(cache=True)
+def _log_inv_beta(a, b):
+    """-log B(a, b) = lgamma(a + b) - lgamma(a) - lgamma(b)."""
+    if b >= _STIRLING_MIN and b >= a:
+        return _lgamma_shift(b, a) - math.lgamma(a)
+    if a >= _STIRLING_MIN:
+        return _lgamma_shift(a, b) - math.lgamma(b)
+    return math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b)
+
+
 @njit(cache=True)
 def betainc(a, b, x):
     """I_x(a, b) for a, b >= 0 and 0 <= x <= 1, with the degenerate limits described above."""
@@ -67,7 +94,7 @@ def betainc(a, b, x):
         return 0.0
     if x >= 1.0:
         return 1.0
-    log_bt = math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)
+    log_bt = _log_inv_beta(a, b) + a * math.log(x) + b * math.log1p(-x)
     bt = math.exp(log_bt)
     if x < (a + 1.0) / (a + b + 2.0):
         return bt * _betacf(a, b, x) / a

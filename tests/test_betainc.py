@@ -15,6 +15,14 @@ def test_matches_scipy(a, b, x):
     assert abs(betainc(a, b, x) - scipy_betainc(a, b, x)) <= 1e-10
 
 
+@pytest.mark.parametrize("a,b,x", [(0.001, 47245.93456703278, 1.175494351e-38),  # found by hypothesis in CI
+                                   (0.0012262372601453192, 43513.491707863184, 1.1595604355328094e-63),
+                                   (43513.491707863184, 0.0012262372601453192, 1.0 - 1e-12)])
+def test_small_a_large_b_no_lgamma_cancellation(a, b, x):
+    # lgamma(a + b) - lgamma(b) for a << b lost ~5e-11 to rounding before the Stirling difference
+    assert abs(betainc(a, b, x) - scipy_betainc(a, b, x)) <= 1e-10
+
+
 @pytest.mark.parametrize("a,b", [(3000, 3100), (20000, 20500), (15000, 14999), (1, 40000), (40000, 1), (0.5, 0.5)])
 def test_matches_scipy_at_theta(a, b):
     for x in (0.5, 0.4999, 0.25):
