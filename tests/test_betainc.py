@@ -8,11 +8,22 @@ from abm.betainc import betainc
 
 
 @settings(max_examples=400, deadline=None)
-@given(a=st.floats(1e-3, 5e4), b=st.floats(1e-3, 5e4), x=st.one_of(st.just(0.0), st.floats(1e-300, 1.0)))
+@given(a=st.floats(1e-3, 5e4), b=st.floats(1e-3, 5e4),
+       x=st.one_of(st.just(0.0), st.floats(1e-300, 1.0 - 2.0**-52), st.just(1.0)))
 def test_matches_scipy(a, b, x):
     # subnormal x excluded: there scipy itself drifts from the analytic leading term x^a / (a B(a, b))
-    # (e.g. a = 1/64, b = 2, x = 5e-324: scipy 8.974e-06, leading term 9.017e-06, ours 9.017e-06)
+    # (e.g. a = 1/64, b = 2, x = 5e-324: scipy 8.974e-06, leading term 9.017e-06, ours 9.017e-06);
+    # so is the largest double below 1 (test_largest_double_below_one)
     assert abs(betainc(a, b, x) - scipy_betainc(a, b, x)) <= 1e-10
+
+
+@pytest.mark.parametrize("a,b", [(0.5, 0.5), (1.0, 2.0), (3.0, 0.01), (0.001, 0.001)])
+def test_largest_double_below_one(a, b):
+    # at x = 1 - 2^-53 scipy returns its value at 1 - 2^-52 (a = b = 1/2: scipy 0.9999999905136262, mpmath at
+    # 50 digits 0.9999999932921207 = ours); 1 - x is exact there, so the symmetry I_x(a, b) = 1 - I_{1-x}(b, a)
+    # gives scipy's accurate value as the reference
+    x = 1.0 - 2.0**-53
+    assert abs(betainc(a, b, x) - (1.0 - scipy_betainc(b, a, 2.0**-53))) <= 1e-10
 
 
 @pytest.mark.parametrize("a,b,x", [(0.001, 47245.93456703278, 1.175494351e-38),  # found by hypothesis in CI
