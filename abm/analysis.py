@@ -382,40 +382,72 @@ def belief_coverage(
 ) -> pl.DataFrame:
     """Per group and time: mean / sd over runs of the swarm-average belief p = P(f < theta), and of
     coverage (tiles_covered / n_tiles), over the runs of one surface (default: all). Empty if the
-    campaign recorded no series."""
+    campaign recorded no series.
+
+    Runs are averaged in (group, run_id) order, robots in robot order. The series rows of the cell are
+    read with their run id as an index into the cell's runs sorted that way, so the sorts and the
+    reductions run on numbers (the strings of millions of rows cost seconds and gigabytes)."""
     n_tiles = n_tiles or n_tiles_default()
     cell_runs = runs(root, campaign, run_ids).filter(pl.col("fill_ratio") == fill_ratio)
     if surface is not None:
         name, _, params = surface.partition(":")
         cell_runs = cell_runs.filter((pl.col("pattern") == name) & (pl.col("pattern_params") == params))
-    cell_runs = cell_runs.select("run_id", "group")
-    series = (
-        _filter_ids(store.scan(root, "series", campaign), run_ids)
-        .select("run_id", "t_s", "robot", "belief", "tiles_covered")
-        .join(cell_runs, on="run_id", how="inner")
-        # rows repeated by a rerun after a kill are identical: keep one
-        .unique(subset=["run_id", "t_s", "robot"], keep="first")
-        .sort(["group", "run_id", "t_s", "robot"])
-        .collect()
-    )
+    cell = cell_runs.select("run_id", "group").collect().sort(["group", "run_id"])
     out_schema = {"group": pl.String, "t_s": pl.Float64, "n_runs": pl.Int64, "belief_mean": pl.Float64,
                   "belief_sd": pl.Float64, "coverage_mean": pl.Float64, "coverage_sd": pl.Float64}
+    if cell.height == 0:
+        return pl.DataFrame(schema=out_schema)
+    ids = cell["run_id"]
+    series = (
+        store.scan(root, "series", campaign)
+        .select("run_id", "t_s", "robot", "belief", "tiles_covered")
+        .filter(pl.col("run_id").is_in(ids.implode()))  # the cell's runs (among run_ids, if given)
+        # the run's position among the cell's runs in (group, run_id) order
+        .with_columns(pl.col("run_id").cast(pl.Enum(ids.to_list())).to_physical().alias("run"))
+        .drop("run_id")
+        .collect()
+    )
     if series.height == 0:
         return pl.DataFrame(schema=out_schema)
-    group, rid, t = (series[c].to_numpy() for c in ("group", "run_id", "t_s"))
+    run, t, robot, belief, tiles = _sorted_series(series)
+    groups = np.asarray(cell["group"].to_list(), dtype=object)
+    group_rank = np.unique(groups, return_inverse=True)[1]  # groups in sorted order, as the rows are
     # swarm average per (run, time), in robot order
-    starts = _segments([group, rid, t])
-    _, swarm, _ = _segment_mean_sd(series["belief"].to_numpy().astype(float), starts)
-    covered = np.maximum.reduceat(series["tiles_covered"].to_numpy(), starts).astype(float) / n_tiles
-    per_run = pl.DataFrame({"group": group[starts], "run_id": rid[starts], "t_s": t[starts],
-                            "belief": swarm, "coverage": covered}).sort(["group", "t_s", "run_id"])
-    g2, t2 = per_run["group"].to_numpy(), per_run["t_s"].to_numpy()
+    starts = _segments([run, t])
+    _, swarm, _ = _segment_mean_sd(belief.astype(float), starts)
+    covered = np.maximum.reduceat(tiles, starts).astype(float) / n_tiles
+    run1, t1 = run[starts], t[starts]
+    g1 = group_rank[run1]
+    order = np.lexsort((run1, t1, g1))  # by group, time, then run (run order = run_id order within a group)
+    g2, t2 = g1[order], t1[order]
     starts2 = _segments([g2, t2])
-    n, b_mean, b_sd = _segment_mean_sd(per_run["belief"].to_numpy(), starts2)
-    _, c_mean, c_sd = _segment_mean_sd(per_run["coverage"].to_numpy(), starts2)
-    out = pl.DataFrame({"group": g2[starts2], "t_s": t2[starts2], "n_runs": n, "belief_mean": b_mean,
-                        "belief_sd": b_sd, "coverage_mean": c_mean, "coverage_sd": c_sd}, schema=out_schema)
+    n, b_mean, b_sd = _segment_mean_sd(swarm[order], starts2)
+    _, c_mean, c_sd = _segment_mean_sd(covered[order], starts2)
+    group_names = np.unique(groups)
+    out = pl.DataFrame({"group": group_names[g2[starts2]].tolist(), "t_s": t2[starts2], "n_runs": n,
+                        "belief_mean": b_mean, "belief_sd": b_sd, "coverage_mean": c_mean, "coverage_sd": c_sd},
+                       schema=out_schema)
     return sort_cells_by_time(out)
+
+
+def _sorted_series(series: pl.DataFrame) -> tuple[np.ndarray, ...]:
+    """(run, t_s, robot, belief, tiles_covered) of `series` rows sorted by (run, t_s, robot), one row per
+    key (rows repeated by a rerun after a kill are identical: one is kept). A writer stores each run's rows
+    in (t_s, robot) order in one part, so a stable sort by run alone usually gives the order: checked,
+    and the general unique-and-sort only where it does not."""
+    run = series["run"].to_numpy()
+    order = np.argsort(run, kind="stable")
+    run_s, t_s, robot_s = run[order].astype(np.int64), series["t_s"].to_numpy()[order], series["robot"].to_numpy()[order]
+    if len(run_s) > 1:
+        dr, dt, dk = np.diff(run_s), np.diff(t_s), np.diff(robot_s)
+        ok = bool(((dr > 0) | ((dr == 0) & ((dt > 0) | ((dt == 0) & (dk > 0))))).all())
+    else:
+        ok = True
+    if ok:
+        return run_s, t_s, robot_s, series["belief"].to_numpy()[order], series["tiles_covered"].to_numpy()[order]
+    df = series.unique(subset=["run", "t_s", "robot"], keep="first").sort(["run", "t_s", "robot"])
+    return (df["run"].to_numpy().astype(np.int64), df["t_s"].to_numpy(), df["robot"].to_numpy(),
+            df["belief"].to_numpy(), df["tiles_covered"].to_numpy())
 
 
 def sort_cells_by_time(df: pl.DataFrame) -> pl.DataFrame:
