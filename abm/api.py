@@ -108,8 +108,26 @@ def config_hash(cfg, controller: ControllerConfig | None = None) -> str:
 
 def run_id(cfg, controller: ControllerConfig | None, seed: int, model_version: int = MODEL_VERSION) -> str:
     """Stable id of a run: hash of its effective config, its seed and (from 2 on) the model version."""
+    return run_id_of(config_hash(cfg, controller), seed, model_version)
+
+
+def run_id_of(config_hash_: str, seed: int, model_version: int = MODEL_VERSION) -> str:
+    """`run_id` from a config hash already computed (one hash serves every seed of a config)."""
     tail = "" if int(model_version) == 1 else f":model{int(model_version)}"
-    return hashlib.sha256(f"{config_hash(cfg, controller)}:{int(seed)}{tail}".encode()).hexdigest()[:20]
+    return hashlib.sha256(f"{config_hash_}:{int(seed)}{tail}".encode()).hexdigest()[:20]
+
+
+def config_hashes(cfg, controllers: Sequence[ControllerConfig]) -> list[str]:
+    """`config_hash` of each controller, hashed once per distinct controller object (a batch usually
+    shares one: hashing it per run cost more than writing the run's tables)."""
+    memo: dict[int, str] = {}
+    out = []
+    for c in controllers:
+        h = memo.get(id(c))
+        if h is None:
+            h = memo[id(c)] = config_hash(cfg, c)
+        out.append(h)
+    return out
 
 
 def check(cfg, controllers: Sequence[ControllerConfig] | None = None) -> None:
@@ -151,14 +169,21 @@ def run_batch(cfg, seeds: Sequence[int], controllers: Sequence[ControllerConfig]
     controllers = [cfg.controller] * len(seeds) if controllers is None else list(controllers)
     t0 = time.perf_counter()
     res = simulate_config(cfg, seeds, controllers, series_every_s=series_every_s, threads=threads)
-    wall = time.perf_counter() - t0
-    ids = [run_id(cfg, c, s) for c, s in zip(controllers, seeds)]
-    hashes = [config_hash(cfg, c) for c in controllers]
-    tables = result_tables(res, run_ids=ids, config_hashes=hashes, campaign=cfg.campaign,
-                           group=group, wall_s=wall / max(1, len(seeds)))
+    tables = batch_tables(cfg, res, group=group, wall_s=time.perf_counter() - t0)
     if progress is not None:
         progress(len(seeds))
     return tables
+
+
+def batch_tables(cfg, res: BatchResult, *, group: str | None = None,
+                 wall_s: float = float("nan")) -> dict[str, pl.DataFrame]:
+    """The store tables of SPEC 10 of a batch simulated by `simulate_config(cfg, ...)` (its run ids,
+    config hashes and labels); `wall_s` is the batch's simulation time (each run gets its share)."""
+    seeds = res.seeds.tolist()
+    hashes = config_hashes(cfg, res.controllers)
+    ids = [run_id_of(h, s) for h, s in zip(hashes, seeds)]
+    return result_tables(res, run_ids=ids, config_hashes=hashes, campaign=cfg.campaign,
+                         group=group, wall_s=wall_s / max(1, len(seeds)))
 
 
 def particle_controllers(base: ControllerConfig, positions: np.ndarray, feedback: bool | None = None):

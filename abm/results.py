@@ -81,14 +81,15 @@ def result_tables(res: BatchResult, *, run_ids: Sequence[str], config_hashes: Se
         "first_decision_s": pl.Series(first_s).fill_nan(None),
         "n_decisions": n_decisions,
     })
-    rid = np.repeat(np.asarray(run_ids, dtype=object), n)
+    ids = pl.Series("run_id", list(run_ids), dtype=pl.String)
+    rid = ids.gather(np.repeat(np.arange(b), n))  # gathered in polars: no Python string per row
 
     def _time(col):
         steps = ri[..., col].reshape(-1)
         return pl.Series(np.where(steps >= 0, steps * dt, np.nan)).fill_nan(None)  # null: never decided
 
     robots = pl.DataFrame({
-        "run_id": rid.tolist(),
+        "run_id": rid,
         "robot": np.tile(np.arange(n, dtype=np.int32), b),
         "final_decision": final.reshape(-1).astype(np.int8),
         "first_decision": first.reshape(-1).astype(np.int8),
@@ -112,7 +113,7 @@ def result_tables(res: BatchResult, *, run_ids: Sequence[str], config_hashes: Se
     bi, ii, _ = np.nonzero(valid)
     vals = res.dec_val[valid]
     decisions = pl.DataFrame({
-        "run_id": np.asarray(run_ids, dtype=object)[bi].tolist() if len(bi) else [],
+        "run_id": ids.gather(bi) if len(bi) else [],
         "robot": ii.astype(np.int32),
         "t_s": res.dec_step[valid] * dt,
         "decision": vals.astype(np.int8),
@@ -123,7 +124,7 @@ def result_tables(res: BatchResult, *, run_ids: Sequence[str], config_hashes: Se
         r = res.series_pose.shape[1]
         t_s = np.arange(r) * res.series_every_steps * dt
         tables["series"] = pl.DataFrame({
-            "run_id": np.repeat(np.asarray(run_ids, dtype=object), r * n).tolist(),
+            "run_id": ids.gather(np.repeat(np.arange(b), r * n)),
             "t_s": np.tile(np.repeat(t_s, n), b),
             "robot": np.tile(np.arange(n, dtype=np.int32), b * r),
             "x": res.series_pose[..., 0].reshape(-1),

@@ -321,12 +321,32 @@ def _arrow(table: str, df: pl.DataFrame | pa.Table, meta: dict[bytes, bytes]) ->
     return arrow.replace_schema_metadata({**base, **meta})
 
 
+# Columns written without a dictionary / without compression (their values read back the same either
+# way): the series' positions and headings are float64 that hardly repeat, so the writer's dictionary
+# attempt is wasted work, and zstd shrinks x and y by 3 % only; together a third of the series' write time.
+NO_DICTIONARY = {"series": ("x", "y", "theta_rad")}
+UNCOMPRESSED = {"series": ("x", "y")}
+
+
+def _write_options(arrow: pa.Table) -> dict:
+    """pq.write_table options of a part (zstd; per-column exceptions above, by the part's table)."""
+    table = (arrow.schema.metadata or {}).get(schemas.META_TABLE, b"").decode()
+    plain, raw = NO_DICTIONARY.get(table, ()), UNCOMPRESSED.get(table, ())
+    names = arrow.column_names
+    opts: dict = {"compression": "zstd"}
+    if any(c in names for c in plain):
+        opts["use_dictionary"] = [c for c in names if c not in plain]
+    if any(c in names for c in raw):
+        opts["compression"] = {c: ("none" if c in raw else "zstd") for c in names}
+    return opts
+
+
 def _write_tmp(arrow: pa.Table, path: Path, root) -> Path:
     """Write `arrow` to a temporary name beside `path` and fsync it; returns the temporary path."""
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        pq.write_table(arrow, tmp, compression="zstd")
+        pq.write_table(arrow, tmp, **_write_options(arrow))
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
     except OSError as exc:
