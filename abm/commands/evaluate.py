@@ -19,7 +19,8 @@ import dataclasses
 import math
 import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, Executor, wait
+from collections import deque
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -185,7 +186,7 @@ def plan(cfg: EvaluateConfig) -> list[Job]:
                     raise ConfigError("grid.groups", g, f"runs exactly the same controller as {hashes[h]!r}")
                 hashes[h] = g
                 for k in seeds:
-                    jobs.append(Job(g, float(f), k, ctrl, api.run_id(rc, ctrl, k), surface))
+                    jobs.append(Job(g, float(f), k, ctrl, api.run_id_of(h, k), surface))
     return jobs
 
 
@@ -242,7 +243,8 @@ def simulate(cfg: EvaluateConfig, jobs: list[Job], executor: Executor | None = N
              todo: list[Job] | None = None) -> int:
     """Run every job whose id is not yet stored, as chunks on `executor` (default: the one of
     `cfg.executor`, opened and closed here); this process writes each chunk's tables as its task
-    completes. Returns how many ran."""
+    completes, in a writer thread (in order, one chunk at a time), so the next chunks compute while
+    one is written (the kernel releases the GIL: with executor=inline too). Returns how many ran."""
     if todo is None:
         todo = pending(cfg, jobs)
     if not todo:
@@ -274,7 +276,18 @@ def simulate(cfg: EvaluateConfig, jobs: list[Job], executor: Executor | None = N
                                   [j.controller for j in chunk], cfg.record.series_every_s, threads)
             inflight[fut] = chunk
 
+    writes: deque[Future] = deque()  # chunks handed to the writer thread, oldest first
+
+    def write(tables, chunk) -> None:
+        # at most one chunk waits behind the one being written (memory); a failed write raises here
+        while len(writes) > 1 or (writes and writes[0].done()):
+            writes.popleft().result()
+        fut = writer.submit(store.write_tables, cfg.store.root, cfg.campaign, tables)
+        fut.add_done_callback(lambda f, n=len(chunk): f.cancelled() or f.exception() is not None or bar.update(n))
+        writes.append(fut)
+
     bar = _progress_bar(len(todo), cfg, len(jobs) - len(todo))
+    writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="abm-evaluate-writer")
     try:
         top_up()
         while inflight:
@@ -283,14 +296,16 @@ def simulate(cfg: EvaluateConfig, jobs: list[Job], executor: Executor | None = N
                 chunk = inflight.pop(fut)
                 tables = fut.result()
                 _check_chunk(tables, chunk)
-                store.write_tables(cfg.store.root, cfg.campaign, tables)
-                bar.update(len(chunk))
+                write(tables, chunk)
             top_up()
+        while writes:
+            writes.popleft().result()
     except BaseException:
         for fut in inflight:
             fut.cancel()
         raise
     finally:
+        writer.shutdown(wait=True)  # chunks already handed over are written whole (or not at all)
         bar.close()
     return len(todo)
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 
 import hydra
 import polars as pl
@@ -38,17 +40,37 @@ def run(cfg: RunConfig) -> dict:
     store.check_writable(cfg.store.root)
     t0 = time.perf_counter()
     again = 0
-    collected: dict[str, list[pl.DataFrame]] = {}
+    collected: dict[str, list[pl.DataFrame]] = {"runs": [], "robots": []}
     bs = int(cfg.sim.batch_size)
     label = f"{cfg.controller.name} {'u+' if cfg.controller.feedback else 'u-'} f={cfg.arena.fill_ratio:g}"
-    with tqdm(total=len(seeds), unit="run", desc=label, disable=not cfg.progress, file=sys.stderr) as bar:
+
+    def store_batch(res, wall_s: float):
+        """In the writer thread, while the next batch runs (the kernel releases the GIL): tables, write."""
+        tables = api.batch_tables(cfg, res, wall_s=wall_s)
+        skipped = store.write_tables(cfg.store.root, cfg.campaign, tables).skipped_runs
+        return tables["runs"], tables["robots"], skipped
+
+    def collect(fut) -> None:
+        nonlocal again
+        runs_df, robots_df, skipped = fut.result()
+        collected["runs"].append(runs_df)
+        collected["robots"].append(robots_df)
+        again += skipped
+
+    pending: deque = deque()  # at most one batch written while the next one runs
+    with tqdm(total=len(seeds), unit="run", desc=label, disable=not cfg.progress, file=sys.stderr) as bar, \
+            ThreadPoolExecutor(max_workers=1, thread_name_prefix="abm-run-writer") as writer:
         for i in range(0, len(seeds), bs):
             chunk = seeds[i:i + bs]
-            tables = api.run_batch(cfg, chunk, series_every_s=cfg.record.series_every_s)
-            again += store.write_tables(cfg.store.root, cfg.campaign, tables).skipped_runs
-            for k, v in tables.items():
-                collected.setdefault(k, []).append(v)
+            t1 = time.perf_counter()
+            res = api.simulate_config(cfg, chunk, series_every_s=cfg.record.series_every_s)
+            wall = time.perf_counter() - t1
+            while pending:
+                collect(pending.popleft())
+            pending.append(writer.submit(store_batch, res, wall))
             bar.update(len(chunk))
+        while pending:
+            collect(pending.popleft())
     wall = time.perf_counter() - t0
     runs = pl.concat(collected["runs"])
     robots = pl.concat(collected["robots"])
