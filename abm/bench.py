@@ -162,6 +162,74 @@ def bench_startup(repeat: int = 3) -> float:
     return min(times)
 
 
+_ABM = "import sys; from abm.cli import main; sys.argv[0] = 'abm'; sys.exit(main())"  # the console script
+
+
+def bench_command_overhead(duration_s: float, n_runs: int, repeat: int = 1) -> dict:
+    """`abm run n_seeds=<n_runs>` of canonical runs (the default `abm run` config, `duration_s` each) as
+    a user runs it, a fresh process timed from outside (start-up, config, checks, kernel, tables, store
+    writes, summary), against the kernel calls of the same batches (abm.engine.simulate, sim.batch_size
+    runs each, all threads) in this process with the numba cache loaded; best of `repeat` each, in turns."""
+    import tempfile
+
+    cfg = RunConfig(progress=False)
+    cfg.sim.duration_s = float(duration_s)
+    sc = Scenario.from_config(cfg)
+    seeds = list(range(n_runs))
+    bs = int(cfg.sim.batch_size)
+    simulate(sc, cfg.controller, [0])  # compile / load cache
+
+    def kernel_calls() -> float:
+        total = 0.0
+        for i in range(0, n_runs, bs):
+            t0 = time.perf_counter()
+            simulate(sc, cfg.controller, seeds[i:i + bs])
+            total += time.perf_counter() - t0
+        return total
+
+    kernel = command = float("inf")
+    with tempfile.TemporaryDirectory(prefix="abm-bench-run-") as tmp:
+        for r in range(repeat):
+            kernel = min(kernel, kernel_calls())
+            args = ["run", f"n_seeds={n_runs}", f"sim.duration_s={duration_s:g}", f"store.root={Path(tmp) / str(r)}",
+                    "progress=false"]
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", _ABM, *args], check=True, capture_output=True, cwd=tmp)
+            command = min(command, time.perf_counter() - t0)
+    return {"runs": n_runs, "duration_s": float(duration_s), "batch_size": bs, "threads": numba.config.NUMBA_NUM_THREADS,
+            "command_s": command, "kernel_s": kernel, "overhead_s": command - kernel, "ratio": command / kernel}
+
+
+def bench_thread_scaling(cfg: RunConfig, n_runs: int, threads: int | None = None, repeat: int = 2) -> dict:
+    """One batch of `n_runs` canonical runs (empirical controller) on the event kernel with 1 thread and
+    with `threads` (None: every core), best of `repeat` each, in turns: the batch's parallel speed-up."""
+    sc = Scenario.from_config(cfg)
+    ctrl = PRESETS["empirical"]
+    used = max(1, min(int(threads or numba.config.NUMBA_NUM_THREADS), numba.config.NUMBA_NUM_THREADS))
+    seeds = list(range(n_runs))
+    simulate(sc, ctrl, [0], threads=1, kernel="events")  # compile / load cache
+    one = many = float("inf")
+    for _ in range(repeat):
+        one = min(one, _time(lambda: simulate(sc, ctrl, seeds, threads=1, kernel="events")))
+        many = min(many, _time(lambda: simulate(sc, ctrl, seeds, threads=used, kernel="events")))
+    return {"runs": n_runs, "steps": sc.n_steps, "threads": used, "s_1thread": one, "s_threads": many,
+            "scaling": one / many, "efficiency": one / many / used}
+
+
+def format_throughput(overhead: dict | None, threads: dict | None) -> str:
+    lines = []
+    if overhead:
+        o = overhead
+        lines.append(f"whole command: `abm run n_seeds={o['runs']}` ({o['duration_s']:g} s runs) {o['command_s']:.2f} s, "
+                     f"its kernel calls in this process {o['kernel_s']:.2f} s ({o['runs']} runs in batches of "
+                     f"{o['batch_size']}, {o['threads']} threads): {o['ratio']:.2f}x, overhead {o['overhead_s']:.2f} s")
+    if threads:
+        t = threads
+        lines.append(f"event kernel threads: one batch of {t['runs']} runs, 1 thread {t['s_1thread']:.2f} s, "
+                     f"{t['threads']} threads {t['s_threads']:.2f} s: {t['scaling']:.2f}x (efficiency {t['efficiency']:.2f})")
+    return "\n".join(lines)
+
+
 def format_table(rows: list[dict], startup_s: float) -> str:
     head = (f"{'preset':<20} {'s/run 1T':>9} {'Mrs/s 1T':>9} {'s/run all':>10} {'Mrs/s all':>10} "
             f"{'scaling':>8} {'ref Mrs/s':>10} {'kernel/ref':>11} {'events s/run':>13} {'ev/stepped':>11} "
@@ -202,6 +270,8 @@ def run_bench(cfg, presets: list[str], n_runs: int, ref_duration_s: float, out_d
     if bench is None:
         bench = BenchConfig(arena=cfg.arena, robot=cfg.robot, comms=cfg.comms, sim=cfg.sim, fitness=cfg.fitness)
     bench_scaling.check(bench)
+    check_throughput(bench)
+    load = list(os.getloadavg())  # a shared machine: timings are only ever slowed down by others
     rows = []
     for name in presets:
         progress(f"bench: {name} ...")
@@ -210,7 +280,7 @@ def run_bench(cfg, presets: list[str], n_runs: int, ref_duration_s: float, out_d
     payload = {
         "machine": {"python": platform.python_version(), "cpu": platform.processor() or platform.machine(),
                     "cores": os.cpu_count(), "numba_threads": numba.config.NUMBA_NUM_THREADS,
-                    "numba": numba.__version__},
+                    "numba": numba.__version__, "loadavg_start": load},
         "duration_s": cfg.sim.duration_s, "kernel": rows, "startup_s": startup,
     }
     payload["table"] = format_table(rows, startup)
@@ -225,6 +295,17 @@ def run_bench(cfg, presets: list[str], n_runs: int, ref_duration_s: float, out_d
     if bench.scaling:
         payload["scaling"] = bench_scaling.bench_scaling(bench, progress=progress)
         payload["table"] += "\n\n" + bench_scaling.format_table(payload["scaling"])
+    if bench.thread_scaling:
+        progress("bench: event-kernel thread scaling ...")
+        payload["thread_scaling"] = bench_thread_scaling(cfg, bench.thread_scaling_runs, bench.thread_scaling_threads,
+                                                         bench.thread_scaling_repeat)
+    if bench.command_overhead:
+        progress("bench: whole-command overhead of abm run ...")
+        payload["command_overhead"] = bench_command_overhead(cfg.sim.duration_s, bench.command_overhead_runs,
+                                                             bench.command_overhead_repeat)
+    if bench.thread_scaling or bench.command_overhead:
+        payload["table"] += "\n\n" + format_throughput(payload.get("command_overhead"), payload.get("thread_scaling"))
+    payload["machine"]["loadavg_end"] = list(os.getloadavg())
     payload["path"] = str(write_json(out_dir, payload))
     return payload
 
@@ -266,6 +347,20 @@ def format_strategy_table(rows: list[dict]) -> str:
     for r in rows:
         lines.append(f"{r['strategy']:<12} {r['s_per_run_1thread']:>9.4f} {r['vs_chiu2023']:>11.2f}x  {r['kernel']}")
     return "\n".join(lines)
+
+
+def check_throughput(b: BenchConfig) -> None:
+    """The keys of the whole-command and thread-scaling sections (ConfigError naming the key)."""
+    from abm import validate
+    from abm.errors import ConfigError
+
+    for key in ("command_overhead", "thread_scaling"):
+        if not isinstance(getattr(b, key), bool):
+            raise ConfigError(key, getattr(b, key), "must be true or false")
+    for key in ("command_overhead_runs", "command_overhead_repeat", "thread_scaling_runs", "thread_scaling_repeat"):
+        validate._num(key, getattr(b, key), 1, integer=True)
+    if b.thread_scaling_threads is not None:
+        validate._num("thread_scaling_threads", b.thread_scaling_threads, 1, integer=True, allowed="an integer >= 1 or null (every core)")
 
 
 def validated(cfg) -> None:

@@ -153,6 +153,17 @@ class BenchConfig:
     # decision strategies timed on the canonical scenario (their defaults, the empirical walk); [] to skip
     strategies: list[str] = field(default_factory=lambda: ["chiu2023", "individual", "ebert2020", "dmvd", "dmmd", "dc"])
     swarm_duration_s: float = 20.0  # simulated seconds per swarm-size timing
+    # whole-command overhead (abm.bench.bench_command_overhead): `abm run` of command_overhead_runs
+    # canonical runs (duration_s each) as a subprocess vs the kernel calls of the same batches in-process
+    command_overhead: bool = True
+    command_overhead_runs: int = 1024
+    command_overhead_repeat: int = 1  # best of this many timings of each
+    # event-kernel thread scaling (abm.bench.bench_thread_scaling): one batch of thread_scaling_runs
+    # canonical runs on 1 thread and on thread_scaling_threads (null: every core)
+    thread_scaling: bool = True
+    thread_scaling_runs: int = 128
+    thread_scaling_threads: Optional[int] = None
+    thread_scaling_repeat: int = 2
     arena: ArenaConfig = field(default_factory=ArenaConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     comms: CommsConfig = field(default_factory=CommsConfig)

@@ -10,6 +10,18 @@ defaults:
   - _self_
   - override hydra/job_logging: stdout
 
+# whole-command overhead: `abm run n_seeds=<command_overhead_runs>` of duration_s runs, timed as a
+# subprocess, vs its kernel calls in-process (target <= 1.2x); quick: command_overhead_runs=128
+command_overhead: true
+command_overhead_runs: 1024
+command_overhead_repeat: 1
+# event-kernel thread scaling: one batch of thread_scaling_runs runs on 1 thread vs thread_scaling_threads
+# (null: every core; target >= 1.85x on 2 cores)
+thread_scaling: true
+thread_scaling_runs: 128
+thread_scaling_threads: null
+thread_scaling_repeat: 2
+
 hydra:
   run:
     dir: .

@@ -27,6 +27,7 @@ def main(cfg) -> None:
             raise ConfigError("presets", unknown, f"must be among {sorted(bench.PRESETS)}")
         validate._num("n_runs", b.n_runs, 1, integer=True)
         bench_scaling.check(b)
+        bench.check_throughput(b)
     except ConfigError as exc:
         print(f"abm bench: error: {exc}", file=sys.stderr)
         sys.exit(2)

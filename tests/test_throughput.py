@@ -1,0 +1,47 @@
+"""Whole-command throughput (issue 18): `abm run` stores, through its writer thread, exactly the tables
+of its batches; series parts keep their values whatever their encoding; the bench's whole-command
+and thread-scaling sections."""
+
+import pyarrow.parquet as pq
+import pytest
+
+from abm import api, bench, store
+from abm.commands import run as run_cmd
+from abm.config import BenchConfig, RecordConfig, StoreConfig
+from abm.errors import ConfigError
+from conftest import make_cfg
+
+TABLES = ("runs", "robots", "decisions", "series")
+
+
+def test_run_stores_exactly_the_tables_of_its_batches(tmp_path):
+    cfg = make_cfg(duration_s=20.0, sim={"batch_size": 2})
+    cfg.n_seeds, cfg.seed = 5, 3
+    cfg.store = StoreConfig(root=str(tmp_path / "store"))
+    cfg.record = RecordConfig(series_every_s=1.0)
+    run_cmd.run(cfg)  # three batches, written while the next one runs
+    want = api.run_batch(cfg, range(3, 8), series_every_s=1.0)
+    for t in TABLES:
+        got = store.scan(cfg.store.root, t, "default").collect().drop("campaign", strict=False)
+        keys = list(store.schemas.ROW_KEYS[t])
+        got, ref = got.sort(keys), want[t].drop("campaign", strict=False).sort(keys)
+        if t == "runs":
+            got, ref = got.drop("wall_s"), ref.drop("wall_s")
+        assert got.equals(ref.select(got.columns)), t
+    part = store.visible_parts(cfg.store.root, "series", "default")[0].path
+    cols = {c.path_in_schema: c for c in (pq.ParquetFile(part).metadata.row_group(0).column(i) for i in range(10))}
+    assert cols["x"].compression == "UNCOMPRESSED" and cols["belief"].compression == "ZSTD"
+
+
+def test_bench_throughput_sections():
+    threads = bench.bench_thread_scaling(make_cfg(duration_s=10.0), n_runs=4, threads=2, repeat=1)
+    assert threads["runs"] == 4 and threads["threads"] >= 1
+    assert threads["scaling"] == pytest.approx(threads["s_1thread"] / threads["s_threads"])
+    overhead = bench.bench_command_overhead(5.0, n_runs=4)
+    assert overhead["command_s"] > overhead["kernel_s"] > 0
+    assert overhead["ratio"] == pytest.approx(overhead["command_s"] / overhead["kernel_s"])
+    table = bench.format_throughput(overhead, threads)
+    assert "abm run n_seeds=4" in table and "event kernel threads" in table
+    for key, value in [("command_overhead_runs", 0), ("thread_scaling_threads", 0), ("thread_scaling", 2)]:
+        with pytest.raises(ConfigError, match=key):
+            bench.check_throughput(BenchConfig(**{key: value}))
