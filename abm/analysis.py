@@ -23,7 +23,6 @@ import numpy as np
 import polars as pl
 
 from abm.atomic import atomic_path
-from scipy.stats import mannwhitneyu
 
 from abm import fitness as _fitness
 from abm import patterns, store
@@ -267,6 +266,8 @@ def summarize(
     run_ids=None,
 ) -> pl.DataFrame:
     """The evaluation table: one row per cell, optimized groups compared to their baseline."""
+    from scipy.stats import mannwhitneyu  # here: scipy.stats takes most of a second to import
+
     stats = cell_statistics(root, campaign, dt_s=dt_s, run_ids=run_ids)
     values = fitness_by_cell(root, campaign, run_ids)
     extra = {k: [] for k in (
@@ -384,9 +385,10 @@ def belief_coverage(
     coverage (tiles_covered / n_tiles), over the runs of one surface (default: all). Empty if the
     campaign recorded no series.
 
-    Runs are averaged in (group, run_id) order, robots in robot order. The series rows of the cell are
-    read with their run id as an index into the cell's runs sorted that way, so the sorts and the
-    reductions run on numbers (the strings of millions of rows cost seconds and gigabytes)."""
+    Runs are averaged in run_id order, robots in robot order, one group at a time (memory: one group's
+    rows). The series rows are read with their run id as an index into the group's runs sorted by id,
+    so the sorts and the reductions run on numbers (the strings of millions of rows cost seconds and
+    gigabytes)."""
     n_tiles = n_tiles or n_tiles_default()
     cell_runs = runs(root, campaign, run_ids).filter(pl.col("fill_ratio") == fill_ratio)
     if surface is not None:
@@ -395,39 +397,36 @@ def belief_coverage(
     cell = cell_runs.select("run_id", "group").collect().sort(["group", "run_id"])
     out_schema = {"group": pl.String, "t_s": pl.Float64, "n_runs": pl.Int64, "belief_mean": pl.Float64,
                   "belief_sd": pl.Float64, "coverage_mean": pl.Float64, "coverage_sd": pl.Float64}
-    if cell.height == 0:
+    parts = []
+    lf = store.scan(root, "series", campaign).select("run_id", "t_s", "robot", "belief", "tiles_covered")
+    for (group,), members in cell.partition_by("group", as_dict=True, maintain_order=True).items():
+        ids = members["run_id"]
+        series = (
+            lf.filter(pl.col("run_id").is_in(ids.implode()))  # the group's runs (among run_ids, if given)
+            .with_columns(pl.col("run_id").cast(pl.Enum(ids.to_list())).to_physical().alias("run"))  # index by id
+            .drop("run_id")
+            .collect()
+        )
+        if series.height == 0:
+            continue
+        run, t, _, belief, tiles = _sorted_series(series)
+        del series
+        # swarm average per (run, time), in robot order
+        starts = _segments([run, t])
+        _, swarm, _ = _segment_mean_sd(belief.astype(float), starts)
+        covered = np.maximum.reduceat(tiles, starts).astype(float) / n_tiles
+        run1, t1 = run[starts], t[starts]
+        order = np.lexsort((run1, t1))  # by time, then run
+        t2 = t1[order]
+        starts2 = _segments([t2])
+        n, b_mean, b_sd = _segment_mean_sd(swarm[order], starts2)
+        _, c_mean, c_sd = _segment_mean_sd(covered[order], starts2)
+        parts.append(pl.DataFrame({"group": [group] * len(starts2), "t_s": t2[starts2], "n_runs": n,
+                                   "belief_mean": b_mean, "belief_sd": b_sd, "coverage_mean": c_mean,
+                                   "coverage_sd": c_sd}, schema=out_schema))
+    if not parts:
         return pl.DataFrame(schema=out_schema)
-    ids = cell["run_id"]
-    series = (
-        store.scan(root, "series", campaign)
-        .select("run_id", "t_s", "robot", "belief", "tiles_covered")
-        .filter(pl.col("run_id").is_in(ids.implode()))  # the cell's runs (among run_ids, if given)
-        # the run's position among the cell's runs in (group, run_id) order
-        .with_columns(pl.col("run_id").cast(pl.Enum(ids.to_list())).to_physical().alias("run"))
-        .drop("run_id")
-        .collect()
-    )
-    if series.height == 0:
-        return pl.DataFrame(schema=out_schema)
-    run, t, robot, belief, tiles = _sorted_series(series)
-    groups = np.asarray(cell["group"].to_list(), dtype=object)
-    group_rank = np.unique(groups, return_inverse=True)[1]  # groups in sorted order, as the rows are
-    # swarm average per (run, time), in robot order
-    starts = _segments([run, t])
-    _, swarm, _ = _segment_mean_sd(belief.astype(float), starts)
-    covered = np.maximum.reduceat(tiles, starts).astype(float) / n_tiles
-    run1, t1 = run[starts], t[starts]
-    g1 = group_rank[run1]
-    order = np.lexsort((run1, t1, g1))  # by group, time, then run (run order = run_id order within a group)
-    g2, t2 = g1[order], t1[order]
-    starts2 = _segments([g2, t2])
-    n, b_mean, b_sd = _segment_mean_sd(swarm[order], starts2)
-    _, c_mean, c_sd = _segment_mean_sd(covered[order], starts2)
-    group_names = np.unique(groups)
-    out = pl.DataFrame({"group": group_names[g2[starts2]].tolist(), "t_s": t2[starts2], "n_runs": n,
-                        "belief_mean": b_mean, "belief_sd": b_sd, "coverage_mean": c_mean, "coverage_sd": c_sd},
-                       schema=out_schema)
-    return sort_cells_by_time(out)
+    return sort_cells_by_time(pl.concat(parts))
 
 
 def _sorted_series(series: pl.DataFrame) -> tuple[np.ndarray, ...]:
