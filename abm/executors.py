@@ -2,6 +2,12 @@
 group and the `concurrent.futures.Executor` it makes.
 
 - `inline`: every task in the calling process (debugging, tiny objectives).
+- `threads`: a pool of `workers` threads in this process (default: one per core), numba threads per
+  task = cores // workers unless `sim.threads` says otherwise. The kernel's parallel region releases
+  the GIL, so the tasks' kernels run side by side while this process's other threads write the store:
+  no process to start, nothing pickled, and no barrier between them (one engine call on all cores
+  waits at the end of its batch for its slowest thread). Needs a thread-safe numba threading layer
+  (omp or tbb, numba's default choice where installed); under `workqueue` the tasks run one at a time.
 - `local`: a `ProcessPoolExecutor` of `workers` processes on this machine (default: one per core),
   numba threads per process = cores // workers unless `sim.threads` says otherwise.
 - `dask`: `distributed.Client(...).get_executor()` on an existing scheduler (`address=tcp://HOST:PORT`
@@ -34,7 +40,7 @@ from typing import Optional
 
 from abm.errors import ConfigError
 
-EXECUTORS = ("local", "inline", "dask")
+EXECUTORS = ("local", "inline", "dask", "threads")
 MP_CONTEXTS = ("spawn", "forkserver")
 
 
@@ -42,8 +48,8 @@ MP_CONTEXTS = ("spawn", "forkserver")
 class ExecutorConfig:
     """The `executor` group (conf/executor/{local,inline,dask}.yaml): where batched runs execute."""
 
-    kind: str = "local"  # local: process pool on this machine | inline: this process | dask
-    workers: Optional[int] = None  # local: processes; dask LocalCluster: worker processes; None: os.cpu_count()
+    kind: str = "local"  # local: process pool on this machine | inline: this process | dask | threads: this process
+    workers: Optional[int] = None  # local: processes; threads: threads; dask LocalCluster: worker processes; None: os.cpu_count()
     mp_context: str = "spawn"  # local: spawn | forkserver (fork is unsafe with numba's threads)
     address: Optional[str] = None  # dask: tcp://HOST:PORT of a running scheduler; None: a LocalCluster
     scheduler_file: Optional[str] = None  # dask: the JSON file of `dask scheduler --scheduler-file F`
@@ -106,12 +112,12 @@ def n_workers(cfg: ExecutorConfig) -> int:
 
 
 def task_threads(cfg: ExecutorConfig, sim_threads: Optional[int] = None) -> Optional[int]:
-    """numba threads per task: 1 on Dask, cores // workers in a local pool, sim.threads if set."""
+    """numba threads per task: 1 on Dask, cores // workers in a local or threads pool, sim.threads if set."""
     if cfg.kind == "dask":
         return 1
     if sim_threads is not None:
         return int(sim_threads)
-    if cfg.kind == "local":
+    if cfg.kind in ("local", "threads"):
         return max(1, cores() // n_workers(cfg))
     return None  # inline: all cores
 
@@ -152,6 +158,40 @@ class InlineExecutor(Executor):
         except BaseException as exc:  # noqa: BLE001 - handed to the caller through the future
             future.set_exception(exc)
         return future
+
+
+THREADSAFE_LAYERS = ("omp", "tbb")
+
+
+class ThreadsExecutor(Executor):
+    """`workers` threads of this process (a ThreadPoolExecutor). `warm` loads the numba cache here
+    first (the threads then share the loaded kernel) and checks numba's threading layer: under one
+    that is not thread-safe (workqueue) the tasks take turns (`serial`)."""
+
+    def __init__(self, workers: int, warm: bool = True):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.slots = int(workers)
+        self.serial = False
+        if warm:
+            warm_numba()
+            import numba
+
+            self.serial = numba.threading_layer() not in THREADSAFE_LAYERS
+        self._lock = threading.Lock()
+        self._pool = ThreadPoolExecutor(max_workers=self.slots, thread_name_prefix="abm-task")
+
+    def _call(self, fn, args, kwargs):
+        if not self.serial:
+            return fn(*args, **kwargs)
+        with self._lock:
+            return fn(*args, **kwargs)
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        return self._pool.submit(self._call, fn, args, kwargs)
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        self._pool.shutdown(wait=wait, cancel_futures=cancel_futures)
 
 
 def _watch_parent(parent: int) -> None:
@@ -267,6 +307,8 @@ def make_executor(cfg: ExecutorConfig, threads: Optional[int] = None, warm: bool
         return InlineExecutor()
     if cfg.kind == "local":
         return LocalExecutor(n_workers(cfg), cfg.mp_context, task_threads(cfg, threads))
+    if cfg.kind == "threads":
+        return ThreadsExecutor(n_workers(cfg), warm=bool(warm and cfg.warmup))
     return DaskExecutor(cfg, warmup=bool(warm and cfg.warmup))
 
 
@@ -281,6 +323,9 @@ def describe(executor: Executor) -> str:
         return "inline (this process)"
     if isinstance(executor, LocalExecutor):
         return f"local ({executor.slots} processes)"
+    if isinstance(executor, ThreadsExecutor):
+        return f"threads ({executor.slots} threads in this process" + (
+            ", one task at a time: numba's threading layer is not thread-safe)" if executor.serial else ")")
     if isinstance(executor, DaskExecutor):
         where = "LocalCluster" if executor.cluster is not None else "scheduler"
         return f"dask ({where} {executor.client.scheduler.address}, {executor.slots} worker threads)"

@@ -1,7 +1,8 @@
 # `abm evaluate`: the paper's evaluation grid (groups x fill ratios x seeds) into the store, then
 # summary.md / summary.parquet and Figures 4-6 in <out_dir>/<campaign>/. Resumable: stored runs are skipped.
-# Chunks of runs go to the executor group: local (process pool, default) | inline | dask (executor.address=tcp://HOST:PORT,
-# or a LocalCluster without one); only this process writes the store.
+# Chunks of runs go to the executor group: threads (default: a thread per core in this process, the chunks'
+# kernels side by side while this process writes) | local (process pool) | inline | dask
+# (executor.address=tcp://HOST:PORT, or a LocalCluster without one); only this process writes the store.
 defaults:
   - evaluate_schema
   - arena: default
@@ -13,7 +14,7 @@ defaults:
   - fitness: chiu2023
   - store: default
   - record: default
-  - executor: local
+  - executor: threads
   - swarm: canonical
   - _self_
   # after _self_: a grid option may set top-level keys (conf/grid/difficulty.yaml: campaign, record)

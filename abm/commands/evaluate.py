@@ -4,8 +4,9 @@ A grid is groups ("<u-|u+>/<controller preset>") x surfaces (`grid.patterns`, la
 empty: the arena's own) x fill ratios x seeds, all of one duration. Every
 run's id is the engine's hash of its effective config and seed, so a campaign is resumable: runs
 already in the store are skipped, the rest are simulated in chunks of at most `sim.batch_size` runs
-(one batched engine call each, one task of the `executor` group: `local` process pool, `inline`, or
-`dask`), and this process writes each chunk's tables as soon as its task completes, `runs` last.
+(one batched engine call each, one task of the `executor` group: `threads` of this process (default),
+`local` process pool, `inline`, or `dask`), and this process writes each chunk's tables as soon as its
+task completes (in a writer thread, while the next chunks compute), `runs` last.
 A kill loses at most the chunks in flight; a lost Dask worker loses nothing (its tasks are re-run
 elsewhere, and workers never write). The summary (`summary.md`, `summary.parquet`) and the figures
 are then made from the store only, into `<out_dir>/<campaign>/`; a grid with `difficulty: true`
@@ -16,8 +17,10 @@ rank correlations, figures against each surface metric and a gallery of example 
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import math
 import sys
+import threading
 import time
 from collections import deque
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ThreadPoolExecutor, wait
@@ -28,7 +31,7 @@ import hydra
 from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
-from abm import analysis, api, executors, figures, hydra_conf, patterns, store, validate
+from abm import analysis, api, executors, hydra_conf, patterns, store, validate
 from abm import config as C
 from abm.errors import ConfigError
 from abm.executors import ExecutorConfig
@@ -64,7 +67,7 @@ class EvaluateConfig(C.ScenarioGroups):
     grid: GridConfig = field(default_factory=GridConfig)
     # series at 1 s of simulated time: belief and coverage over time (Figure 5)
     record: C.RecordConfig = field(default_factory=lambda: C.RecordConfig(series_every_s=1.0))
-    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
+    executor: ExecutorConfig = field(default_factory=lambda: ExecutorConfig(kind="threads"))
     progress: bool = True
 
 
@@ -310,6 +313,21 @@ def simulate(cfg: EvaluateConfig, jobs: list[Job], executor: Executor | None = N
     return len(todo)
 
 
+REPORT_MODULES = ("scipy.stats", "abm.figures")  # matplotlib and scipy.stats: over a second of imports
+
+
+def preload_report_modules() -> threading.Thread:
+    """Import what the report needs in a daemon thread while the grid runs (the kernels do not need the
+    GIL), instead of before the grid starts or after it ends."""
+    def load() -> None:
+        for name in REPORT_MODULES:
+            importlib.import_module(name)
+
+    thread = threading.Thread(target=load, name="abm-preload", daemon=True)
+    thread.start()
+    return thread
+
+
 def report(cfg: EvaluateConfig, jobs: list[Job]) -> Path:
     """Summary table (printed, summary.md, summary.parquet) and figures, from the store only."""
     out = Path(cfg.out_dir) / cfg.campaign
@@ -320,6 +338,8 @@ def report(cfg: EvaluateConfig, jobs: list[Job]) -> Path:
     title = (f"abm evaluate — campaign {cfg.campaign}: {summary['n_runs'].sum()} runs of "
              f"{cfg.sim.duration_s:g} s, seeds {cfg.seed}..{cfg.seed + cfg.n_seeds - 1}")
     analysis.write_summary(summary, out, title=title)
+    from abm import figures
+
     paths = figures.save_figures(cfg.store.root, cfg.campaign, out, fitness=cfg.fitness,
                                  n_tiles=cfg.arena.tiles ** 2, run_ids=ids)
     if cfg.grid.difficulty:
@@ -355,6 +375,8 @@ def evaluate(cfg: EvaluateConfig) -> Path | None:
             if cfg.report:
                 store.check_writable(Path(cfg.out_dir) / cfg.campaign)
             print(f"abm evaluate: executor {executors.describe(ex)}", flush=True)
+            if cfg.report:
+                preload_report_modules()
             n = simulate(cfg, jobs, ex, todo)
         print(f"abm evaluate: {n} runs in {time.perf_counter() - t0:.1f} s", flush=True)
     elif cfg.report:
