@@ -109,11 +109,10 @@ def figure4_fitness(root, campaign: str, *, fitness: FitnessConfig | None = None
     return fig
 
 
-def figure5_belief(root, campaign: str, *, fill_ratio: float = FIGURE5_FILL_RATIO, n_tiles: int | None = None,
-                   run_ids=None) -> Figure | None:
-    """Figure 5: swarm-average belief p = P(f < 0.5) over time, mean +/- sd over runs, with
-    coverage (share of tiles sampled at least once); one panel per feedback mode and surface.
-    None if the campaign recorded no `series`."""
+def figure5_data(root, campaign: str, *, fill_ratio: float = FIGURE5_FILL_RATIO, n_tiles: int | None = None,
+                 run_ids=None) -> tuple[float, dict[str, pl.DataFrame]] | None:
+    """What Figure 5 draws: the fill ratio shown and {surface: analysis.belief_coverage frame} (surfaces
+    with series only); None if the campaign recorded no `series`."""
     f = analysis.nearest_fill_ratio(root, campaign, fill_ratio, run_ids)
     if f is None:
         return None
@@ -121,8 +120,19 @@ def figure5_belief(root, campaign: str, *, fill_ratio: float = FIGURE5_FILL_RATI
     frames = {s: analysis.belief_coverage(root, campaign, f, n_tiles=n_tiles, run_ids=run_ids, surface=s)
               for s in surfaces}
     frames = {s: df for s, df in frames.items() if df.height}
-    if not frames:
+    return (f, frames) if frames else None
+
+
+def figure5_belief(root, campaign: str, *, fill_ratio: float = FIGURE5_FILL_RATIO, n_tiles: int | None = None,
+                   run_ids=None, data=False) -> Figure | None:
+    """Figure 5: swarm-average belief p = P(f < 0.5) over time, mean +/- sd over runs, with
+    coverage (share of tiles sampled at least once); one panel per feedback mode and surface.
+    None if the campaign recorded no `series`. `data`: `figure5_data`'s result, if already computed."""
+    if data is False:
+        data = figure5_data(root, campaign, fill_ratio=fill_ratio, n_tiles=n_tiles, run_ids=run_ids)
+    if data is None:
         return None
+    f, frames = data
     modes = _modes([g for df in frames.values() for g in df["group"].unique().to_list()])
     several = len(frames) > 1
     fig = _figure(figsize=(5.2 * len(modes), 4.0 * len(frames)))
@@ -203,17 +213,21 @@ def save_figures(root, campaign: str, out_dir, *, fitness: FitnessConfig | None 
                  n_tiles: int | None = None, run_ids=None, dpi: int = 130) -> dict[str, Path]:
     """Write figure4_fitness.png, figure5_belief.png (if series were recorded) and
     figure6_histograms.png into out_dir; returns {name: path} of those written."""
+    from concurrent.futures import ThreadPoolExecutor
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    made = {
-        "figure4_fitness": figure4_fitness(root, campaign, fitness=fitness, run_ids=run_ids),
-        "figure5_belief": figure5_belief(root, campaign, n_tiles=n_tiles, run_ids=run_ids),
-        "figure6_histograms": figure6_histograms(root, campaign, fitness=fitness, run_ids=run_ids),
-    }
     paths = {}
-    for name, fig in made.items():
-        if fig is None:
-            continue
-        paths[name] = out_dir / f"{name}.png"
-        _save(fig, paths[name], dpi)
-    return paths
+
+    def save(name: str, fig: Figure | None) -> None:
+        if fig is not None:
+            paths[name] = out_dir / f"{name}.png"
+            _save(fig, paths[name], dpi)
+
+    # Figure 5's series statistics (polars and numpy, mostly without the GIL) while 4 and 6 are drawn
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="abm-figure5") as pool:
+        belief = pool.submit(figure5_data, root, campaign, n_tiles=n_tiles, run_ids=run_ids)
+        save("figure4_fitness", figure4_fitness(root, campaign, fitness=fitness, run_ids=run_ids))
+        save("figure6_histograms", figure6_histograms(root, campaign, fitness=fitness, run_ids=run_ids))
+        save("figure5_belief", figure5_belief(root, campaign, data=belief.result()))
+    return {name: paths[name] for name in ("figure4_fitness", "figure5_belief", "figure6_histograms") if name in paths}

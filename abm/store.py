@@ -321,23 +321,23 @@ def _arrow(table: str, df: pl.DataFrame | pa.Table, meta: dict[bytes, bytes]) ->
     return arrow.replace_schema_metadata({**base, **meta})
 
 
-# Columns written without a dictionary / without compression (their values read back the same either
-# way): the series' positions and headings are float64 that hardly repeat, so the writer's dictionary
-# attempt is wasted work, and zstd shrinks x and y by 3 % only; together a third of the series' write time.
-NO_DICTIONARY = {"series": ("x", "y", "theta_rad")}
+# Parquet encodings of a table's parts, where they differ from the default (every column dictionary-
+# encoded and zstd-compressed); the values read back the same either way. The series' numbers hardly
+# repeat within a page, so only its run ids get a dictionary, and zstd shrinks its positions x, y by 3 %
+# only: a quarter less write time per part (and 4 % smaller parts) than the default.
+DICTIONARY_ONLY = {"series": ("run_id",)}
 UNCOMPRESSED = {"series": ("x", "y")}
 
 
 def _write_options(arrow: pa.Table) -> dict:
-    """pq.write_table options of a part (zstd; per-column exceptions above, by the part's table)."""
+    """pq.write_table options of a part (the exceptions above, by the part's table)."""
     table = (arrow.schema.metadata or {}).get(schemas.META_TABLE, b"").decode()
-    plain, raw = NO_DICTIONARY.get(table, ()), UNCOMPRESSED.get(table, ())
     names = arrow.column_names
     opts: dict = {"compression": "zstd"}
-    if any(c in names for c in plain):
-        opts["use_dictionary"] = [c for c in names if c not in plain]
-    if any(c in names for c in raw):
-        opts["compression"] = {c: ("none" if c in raw else "zstd") for c in names}
+    if table in DICTIONARY_ONLY:
+        opts["use_dictionary"] = [c for c in names if c in DICTIONARY_ONLY[table]]
+    if table in UNCOMPRESSED:
+        opts["compression"] = {c: ("none" if c in UNCOMPRESSED[table] else "zstd") for c in names}
     return opts
 
 
