@@ -46,7 +46,7 @@ MP_CONTEXTS = ("spawn", "forkserver")
 
 @dataclass
 class ExecutorConfig:
-    """The `executor` group (conf/executor/{local,inline,dask}.yaml): where batched runs execute."""
+    """The `executor` group (conf/executor/{local,inline,dask,threads}.yaml): where batched runs execute."""
 
     kind: str = "local"  # local: process pool on this machine | inline: this process | dask | threads: this process
     workers: Optional[int] = None  # local: processes; threads: threads; dask LocalCluster: worker processes; None: os.cpu_count()
