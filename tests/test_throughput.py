@@ -45,3 +45,33 @@ def test_bench_throughput_sections():
     for key, value in [("command_overhead_runs", 0), ("thread_scaling_threads", 0), ("thread_scaling", 2)]:
         with pytest.raises(ConfigError, match=key):
             bench.check_throughput(BenchConfig(**{key: value}))
+
+
+def test_evaluate_on_threads_writes_the_inline_store(tmp_path, monkeypatch):
+    import numba
+
+    from abm import executors
+    from abm.commands import evaluate as ev
+    from abm.config import SimConfig
+    from abm.executors import ExecutorConfig
+
+    roots = {}
+    for kind in ("threads", "inline"):
+        cfg = ev.EvaluateConfig(n_seeds=3, campaign="c", report=False, progress=False,
+                                store=StoreConfig(root=str(tmp_path / kind)), sim=SimConfig(duration_s=30.0, batch_size=4),
+                                executor=ExecutorConfig(kind=kind, workers=2 if kind == "threads" else 1))
+        cfg.grid.fill_ratios = [0.48, 0.52]
+        ev.evaluate(cfg)
+        roots[kind] = tmp_path / kind
+    for t in TABLES:
+        a, b = (store.scan(roots[k], t, "c").collect() for k in ("threads", "inline"))
+        keys = list(store.schemas.ROW_KEYS[t])
+        a, b = a.sort(keys), b.sort(keys)
+        if t == "runs":
+            a, b = a.drop("wall_s"), b.drop("wall_s")
+        assert a.height and a.equals(b), t
+    assert len(store.part_files(roots["threads"], "runs", "c")) == 6  # one part per chunk, as inline
+    monkeypatch.setattr(numba, "threading_layer", lambda: "workqueue")  # not thread-safe: tasks take turns
+    with executors.make_executor(ExecutorConfig(kind="threads", workers=2)) as ex:
+        assert ex.serial and "one task at a time" in executors.describe(ex)
+        assert [f.result() for f in [ex.submit(pow, 2, k) for k in range(4)]] == [1, 2, 4, 8]
