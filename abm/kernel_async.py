@@ -45,6 +45,7 @@ from abm.kernel import (
     CI_S,
     CI_STRATEGY,
     CI_TAU,
+    D_CELL_MIN,
     D_CHUNKS,
     D_DEC_CAP,
     D_EVENTS,
@@ -95,16 +96,22 @@ from abm.kernel import (
     whole_steps,
     write_outputs,
 )
-from abm.radio import absorb_sends, bucket_send  # noqa: F401
+from abm import cells as CL
+from abm import schedule as HEAP
+from abm.radio import absorb_sends, bucket_send, due_pending
 from abm.sensing import exact_reading_mm, noisy_reading_mm
 from abm.strategies import hooks as SH
 
-ASYNC_MAX_ROBOTS = 256
+CELLS_HISTORY = 128  # history_length with a cell list
 
 
 @njit(cache=True)
-def history_length(n):
-    """Steps of pose history kept per robot (a power of two): how far a robot may run ahead."""
+def history_length(n, cells):
+    """Steps of pose history kept per robot (a power of two): how far a robot may run ahead of the slowest.
+    With a cell list it also bounds how far a robot strays from the position the cell list knows (one step
+    length per step), and so the neighbour search radius: short there."""
+    if cells:
+        return CELLS_HISTORY
     return 4096 if n <= 64 else 1024
 
 
@@ -163,7 +170,7 @@ def _is_member(i, members, m):
 @njit(cache=True, _nrt=False)
 def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, fwd, phase, pause_ctr, tau,
                          seg_x, seg_y, seg_dx, seg_dy, seg_k, hx, hy, hmask, noise_key, layout, size_m, radius_m,
-                         step_m, range_mm, noise_mm, d_mm, band_mm, reach, members, mx, my):
+                         step_m, range_mm, noise_mm, d_mm, band_mm, reach, members, mx, my, cand, m_cand, r_member):
     """Robots pressed against each other stand still: how many steps from t can the cluster around
     robot j (robots within `reach` of a member, all at clock t) skip in closed form?
 
@@ -172,8 +179,9 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
     nobody moves), with no observation tick and its forward count left. Each RW member's front
     readings are then fixed (walls and the other members' bodies) and only its counter-based noise
     changes from step to step. Every other robot must stay out of reach (one step length per step,
-    plus how far its clock lags). Returns (steps, members); members[:m] are written."""
-    n = xs.shape[0]
+    plus how far its clock lags). Only the robots cand[:m_cand] may matter (robot j's candidates), as long
+    as every member lies within r_member of robot j: a cluster that reaches further is not skipped.
+    Returns (steps, members); members[:m] are written."""
     min_d2 = 4.0 * radius_m * radius_m
     cap = members.shape[0]
     members[0] = j
@@ -182,7 +190,8 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
     while head < m:
         a = members[head]
         head += 1
-        for i in range(n):
+        for c in range(m_cand):
+            i = cand[c]
             if _is_member(i, members, m):
                 continue
             ct = clock[i]
@@ -191,6 +200,8 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
             dy = py - ys[a]
             if dx * dx + dy * dy < (reach + lag_m) * (reach + lag_m):
                 if ct != t or m == cap:
+                    return 0, m
+                if (xs[i] - xs[j]) * (xs[i] - xs[j]) + (ys[i] - ys[j]) * (ys[i] - ys[j]) > r_member * r_member:
                     return 0, m
                 members[m] = i
                 m += 1
@@ -225,7 +236,8 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
         return 0, m  # alone: the single-robot skip covers it
     for q in range(m):
         a = members[q]
-        for i in range(n):
+        for c in range(m_cand):
+            i = cand[c]
             if _is_member(i, members, m):
                 continue
             ct = clock[i]
@@ -273,6 +285,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     pause_steps = dims[D_PAUSE]
     every = dims[D_SERIES_EVERY]
     dec_cap = dims[D_DEC_CAP]
+    latency = dims[D_LATENCY]
     record_readings = dims[D_READINGS] != 0
     tau = ci[CI_TAU]
     s_max = ci[CI_S]
@@ -288,6 +301,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     dtheta = phys[P_DTHETA]
     tile_m = phys[P_TILE]
     drop_p = phys[P_DROP]
+    comm_range = phys[P_COMM_RANGE]
     flip_p = phys[P_FLIP]
     noise_mm = phys[P_NOISE_MM]
     range_mm = phys[P_RANGE_MM]
@@ -372,7 +386,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
         flip_key[i] = rng.stream_key(run_key, rng.PURPOSE_COLOUR, i)
 
     # clocks, pose history (start-of-step positions) and per-step send buckets
-    h_len = history_length(n)
+    use_cells = n >= dims[D_CELL_MIN]
+    h_len = history_length(n, use_cells)
     hmask = h_len - 1
     hxf = hx.reshape(n * h_len)  # the same memory, flat: the history fills store contiguously
     hyf = hy.reshape(n * h_len)
@@ -390,13 +405,47 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     my_cl = np.zeros(min(n, 8))
     rec = 0
     n_rec = ser_pose.shape[0]
+    # large swarms: a cell list of the current positions and a heap of the clocks. Every clock lies within
+    # h_len steps of the lowest, so a robot stands at most h_len step lengths from where it stood at any step
+    # its neighbours ask about, and robot j strays at most as far while it runs: the robots further than
+    # r_cand from robot j when it resumes cannot matter to any test of its run (each reaches at most
+    # 3 h_len step lengths beyond its radius; a cluster of robots standing still together may reach r_member)
+    cand = np.zeros(max(n, 1), np.int64)
+    r_member = 2.0 * r_rw if use_cells else math.inf
+    r_cand = max(max(r_alone, gap_m), max(r_ca, 3.0 * r_rw)) + 5.0 * h_len * step_m + 1e-6
+    n_cells = 1
+    cell_w = size_m
+    if use_cells:
+        n_cells, cell_w = CL.grid_shape(size_m, r_cand)
+    c_head = np.full(n_cells * n_cells if use_cells else 0, -1, np.int64)
+    c_nxt = np.full(n, -1, np.int64)
+    c_prv = np.full(n, -1, np.int64)
+    c_of = np.zeros(n, np.int64)
+    rcv = np.zeros(n if use_cells else 0, np.int64)  # a broadcast's receivers found through the cell list
+    if use_cells:
+        CL.build(xs, ys, n, cell_w, n_cells, c_head, c_nxt, c_prv, c_of)
+    heap = np.zeros(n, np.int64)
+    hpos = np.zeros(n, np.int64)
+    HEAP.heap_init(n, heap, hpos)
+    slack_m = (h_len + 1) * step_m + 1e-9
+    # radio latency > 1: deliveries not yet due at the receiver's clock wait in a ring of delivery steps
+    l_ring = 1
+    while l_ring < latency:
+        l_ring *= 2
+    n_pend = n if latency > 1 else 0
+    pend_tag = np.full((n_pend, l_ring), -1, np.int64)
+    pend_w = np.zeros((n_pend, l_ring), np.int64)
+    pend_n = np.zeros((n_pend, l_ring), np.int64)
 
     while True:
         # -- the robot with the lowest clock (lowest index on ties) can always execute its next step
-        j = 0
-        for i in range(1, n):
-            if clock[i] < clock[j]:
-                j = i
+        if use_cells:
+            j = heap[0]
+        else:
+            j = 0
+            for i in range(1, n):
+                if clock[i] < clock[j]:
+                    j = i
         c_min = clock[j]
         # sends of steps every robot has passed enter the inboxes
         if absorbed < c_min:
@@ -407,7 +456,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     break
             if pending:
                 absorbed = absorb_sends(absorbed, c_min, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key,
-                                        drop_p, inbox_white, inbox_n, ri)
+                                        drop_p, inbox_white, inbox_n, ri, latency, comm_range, clock, xs, ys, hx, hy,
+                                        cell_w, n_cells, c_head, c_nxt, slack_m, rcv, pend_tag, pend_w, pend_n)
             else:
                 absorbed = c_min
         if every > 0 and rec < n_rec and c_min == rec * every:
@@ -428,13 +478,26 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             rec += 1
         if c_min >= n_steps:
             break
-        others_min = n_steps
-        for i in range(n):
-            if i != j and clock[i] < others_min:
-                others_min = clock[i]
+        if use_cells:
+            others_min = HEAP.second_min(n, n_steps, clock, heap)
+        else:
+            others_min = n_steps
+            for i in range(n):
+                if i != j and clock[i] < others_min:
+                    others_min = clock[i]
         limit = min(n_steps, c_min + h_len - 1)  # history and send buckets stay valid
         if every > 0 and rec < n_rec:
             limit = min(limit, rec * every)
+
+        # the robots that may matter to robot j while it runs: all others, or those the cell list finds near it
+        if use_cells:
+            m_cand = CL.query(xs[j], ys[j], r_cand, j, xs, ys, cell_w, n_cells, c_head, c_nxt, cand)
+        else:
+            m_cand = 0
+            for i in range(n):
+                if i != j:
+                    cand[m_cand] = i
+                    m_cand += 1
 
         # -- run robot j until it must wait for another
         first = True
@@ -533,9 +596,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 k = min(k, limit - t)
                 if k > 0:
                     if t + k > alone_until:  # else no robot can come within reach of the window
-                        for i in range(n):
-                            if i == j:
-                                continue
+                        for q in range(m_cand):
+                            i = cand[q]
                             ct = clock[i]
                             if ct > t:
                                 px = hxf[uint64(i) * uh + uint64(t & hmask)]
@@ -672,17 +734,17 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 nx = seg_x[j] + kk * seg_dx[j]
                 ny = seg_y[j] + kk * seg_dy[j]
                 touching = False
-                for i in range(n):
-                    if i != j and clock[i] == t and (nx - xs[i]) * (nx - xs[i]) + (ny - ys[i]) * (ny - ys[i]) < min_d2:
+                for q in range(m_cand):
+                    i = cand[q]
+                    if clock[i] == t and (nx - xs[i]) * (nx - xs[i]) + (ny - ys[i]) * (ny - ys[i]) < min_d2:
                         touching = True
                         break
                 # what `static_cluster_steps` requires of robot j's own neighbours, checked before the call (a
                 # call passes some thirty arrays): all at clock t, and each in a pause or a blocked-looking drive
-                for i in range(n):
+                for q in range(m_cand):
                     if not touching:
                         break
-                    if i == j:
-                        continue
+                    i = cand[q]
                     ct = clock[i]
                     if ct > t:
                         px = hxf[uint64(i) * uh + uint64(t & hmask)]
@@ -702,7 +764,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     k, m_cl = static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, fwd, phase,
                                                    pause_ctr, tau, seg_x, seg_y, seg_dx, seg_dy, seg_k, hx, hy, hmask,
                                                    noise_key, layout, size_m, radius_m, step_m, range_mm, noise_mm,
-                                                   d_mm, band_mm, r_rw, members, mx_cl, my_cl)
+                                                   d_mm, band_mm, r_rw, members, mx_cl, my_cl, cand, m_cand, r_member)
                     if k > 0:
                         for q in range(m_cl):
                             i = members[q]
@@ -714,12 +776,14 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                             ca_run[i] = 0
                             phase[i] = (phase[i] + k) % tau
                             clock[i] = t + k
+                            if use_cells and i != j:
+                                HEAP.sink(i, n, clock, heap, hpos)
                         first = False
                         continue
 
             # one step t of robot j: may it go, and which robots can it sense or touch?
-            if st == PULL and others_min < t:
-                break  # a robot has not sent all it may send before t
+            if st == PULL and others_min < t - latency + 1:
+                break  # a robot has not sent all it may send before t - latency + 1 (deliverable by t)
             if st == RW:
                 reach = r_rw
             elif st == CA:
@@ -730,9 +794,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             blocked = False
             if reach > 0.0 and t > alone_until:
                 r2 = reach * reach
-                for i in range(n):
-                    if i == j:
-                        continue
+                for q in range(m_cand):
+                    i = cand[q]
                     ct = clock[i]
                     if ct > t:
                         px = hxf[uint64(i) * uh + uint64(t & hmask)]
@@ -770,9 +833,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 if m_nb == 0 and not blocked:
                     # how long robot j stays alone: gap_i = (distance - lag - r_alone) closes by <= 2 step_m a step
                     q_alone = limit - t
-                    for i in range(n):
-                        if i == j:
-                            continue
+                    for q in range(m_cand):
+                        i = cand[q]
                         px, py, lag_m = _pose_at(i, t, clock[i], xs, ys, hx, hy, hmask, step_m)
                         dx = xs[j] - px
                         dy = ys[j] - py
@@ -842,9 +904,12 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     bucket_send(t & hmask, j, value, ri, b_cnt, b_sender, b_seq, b_val)
                 fsm[j] = PULL
             elif st == PULL:
-                # every other robot has executed step t - 1: all sends of steps < t are complete
-                absorbed = absorb_sends(absorbed, t, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key,
-                                        drop_p, inbox_white, inbox_n, ri)
+                # every other robot has executed step t - latency: all sends deliverable by t are complete
+                absorbed = absorb_sends(absorbed, min(t, others_min), n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val,
+                                        drop_key, drop_p, inbox_white, inbox_n, ri, latency, comm_range, clock, xs, ys,
+                                        hx, hy, cell_w, n_cells, c_head, c_nxt, slack_m, rcv, pend_tag, pend_w, pend_n)
+                if latency > 1:
+                    due_pending(j, t, inbox_white, inbox_n, pend_tag, pend_w, pend_n)
                 fsm[j] = SH.pull(sid, j, alpha, beta, inbox_white, inbox_n, ri, R_CONSUMED, pulled_a, pulled_b, side,
                                  decision, obs_start, theta, p_c)
             else:  # CHECK
@@ -895,6 +960,9 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 cos_th[j] = c_new
                 sin_th[j] = s_new
             clock[j] = t + 1
+        if use_cells:
+            HEAP.sink(j, n, clock, heap, hpos)
+            CL.move(j, xs[j], ys[j], cell_w, n_cells, c_head, c_nxt, c_prv, c_of)
 
     write_outputs(ri, decision, xs, ys, ths, pulled_a, pulled_b, alpha, beta, theta, out_ri, out_rf)
     msg_count[0] = 0
@@ -902,11 +970,11 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
 
 
 @njit(cache=True)
-def workspace(n_chunks, n):
-    """Per-chunk scratch of `simulate_run_async` (pose history rings and send buckets, some MB for large
-    swarms), allocated once per batch: allocated per run, their fresh pages cost more than a short run of
-    a small swarm (20 robots x 20 s: 34 instead of 11 ns per robot-step, measured)."""
-    h_len = history_length(n)
+def workspace(n_chunks, n, cells):
+    """Per-chunk scratch of `simulate_run_async` (pose history rings and send buckets: h_len x n each, 5 KB per
+    robot with a cell list), allocated once per batch: allocated per run, their fresh pages cost more than a
+    short run of a small swarm (20 robots x 20 s: 34 instead of 11 ns per robot-step, measured)."""
+    h_len = history_length(n, cells)
     return (np.empty((n_chunks, n, h_len)), np.empty((n_chunks, n, h_len)), np.empty((n_chunks, h_len, n), np.int64),
             np.empty((n_chunks, h_len, n), np.int64), np.empty((n_chunks, h_len, n), np.int64))
 
@@ -915,32 +983,28 @@ def workspace(n_chunks, n):
 def simulate_batch(white, x0, y0, th0, run_keys, ci, cf, phys, dims, layout, correct,
                    out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
                    ser_cov, ser_read, msg_log, msg_count, out_covered):
-    """prange over runs: the asynchronous kernel where it applies (radio latency 1, unlimited range,
-    no message log, at most ASYNC_MAX_ROBOTS robots), else `kernel.simulate_run`: in its synchronous
-    event mode, or for larger swarms time-stepped with its cell list (the asynchronous kernel's
-    neighbour bookkeeping is O(n) per executed step: measured faster than the cell-list kernel up to
-    about 300 robots, slower beyond). The runs are dealt to dims[D_CHUNKS] chunks (the threads; run b to
-    chunk b % chunks), each with its own `workspace`; every run's result depends on its inputs only."""
-    big = dims[D_N] > ASYNC_MAX_ROBOTS
-    use_async = (not big) and dims[D_LATENCY] == 1 and phys[P_COMM_RANGE] == math.inf and dims[D_MSG_CAP] == 0
-    dims_run = dims.copy()
-    if big:
-        dims_run[D_EVENTS] = 0
+    """prange over runs: the asynchronous kernel (any swarm size, radio range, drops and latency >= 1), else
+    (message logs, strategies with timed events of their own) `kernel.simulate_run` in its synchronous event
+    mode. The runs are dealt to dims[D_CHUNKS] chunks (the threads; run b to chunk b % chunks), each with its
+    own `workspace`; every run's result depends on its inputs only."""
+    use_async = dims[D_LATENCY] >= 1 and dims[D_MSG_CAP] == 0
+    n = dims[D_N]
     n_runs = white.shape[0]
     n_chunks = max(1, min(dims[D_CHUNKS], n_runs))
-    ws_hx, ws_hy, ws_bs, ws_bq, ws_bv = workspace(n_chunks if use_async else 1, dims[D_N] if use_async else 1)
+    ws_hx, ws_hy, ws_bs, ws_bq, ws_bv = workspace(n_chunks if use_async else 1, n if use_async else 1,
+                                                  n >= dims[D_CELL_MIN])
     for c in prange(n_chunks):
         for b in range(c, n_runs, n_chunks):
             if use_async and ci[b, CI_STRATEGY] < SH.FIRST_TIMED:  # timed strategies: the synchronous mode
                 out_covered[b] = simulate_run_async(
-                    white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims_run, layout, correct[b],
+                    white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims, layout, correct[b],
                     out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
                     ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1],
                     ws_hx[c], ws_hy[c], ws_bs[c], ws_bq[c], ws_bv[c],
                 )
             else:
                 out_covered[b] = simulate_run(
-                    white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims_run, layout, correct[b],
+                    white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims, layout, correct[b],
                     out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
                     ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1],
                 )
