@@ -98,7 +98,7 @@ from abm.kernel import (
 )
 from abm import cells as CL
 from abm import schedule as HEAP
-from abm.radio import absorb_sends, bucket_send, due_pending
+from abm.radio import absorb_sends, bucket_send, deliveries_from_totals, inbox_at_pull
 from abm.sensing import exact_reading_mm, noisy_reading_mm
 from abm.strategies import hooks as SH
 
@@ -432,10 +432,10 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     l_ring = 1
     while l_ring < latency:
         l_ring *= 2
-    n_pend = n if latency > 1 else 0
-    pend_tag = np.full((n_pend, l_ring), -1, np.int64)
-    pend_w = np.zeros((n_pend, l_ring), np.int64)
-    pend_n = np.zeros((n_pend, l_ring), np.int64)
+    pend = np.full((n if latency > 1 else 0, l_ring, 3), -1, np.int64)
+    # the paper's radio: running totals instead of n - 1 inbox updates per message (radio.absorb_sends)
+    tot = np.zeros(3, np.int64)
+    own = np.zeros((n if comm_range == math.inf and drop_p == 0.0 and latency == 1 else 0, 5), np.int64)
 
     while True:
         # -- the robot with the lowest clock (lowest index on ties) can always execute its next step
@@ -457,7 +457,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             if pending:
                 absorbed = absorb_sends(absorbed, c_min, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key,
                                         drop_p, inbox_white, inbox_n, ri, latency, comm_range, clock, xs, ys, hx, hy,
-                                        cell_w, n_cells, c_head, c_nxt, slack_m, rcv, pend_tag, pend_w, pend_n)
+                                        cell_w, n_cells, c_head, c_nxt, slack_m, rcv, pend, tot, own)
             else:
                 absorbed = c_min
         if every > 0 and rec < n_rec and c_min == rec * every:
@@ -907,9 +907,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 # every other robot has executed step t - latency: all sends deliverable by t are complete
                 absorbed = absorb_sends(absorbed, min(t, others_min), n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val,
                                         drop_key, drop_p, inbox_white, inbox_n, ri, latency, comm_range, clock, xs, ys,
-                                        hx, hy, cell_w, n_cells, c_head, c_nxt, slack_m, rcv, pend_tag, pend_w, pend_n)
-                if latency > 1:
-                    due_pending(j, t, inbox_white, inbox_n, pend_tag, pend_w, pend_n)
+                                        hx, hy, cell_w, n_cells, c_head, c_nxt, slack_m, rcv, pend, tot, own)
+                inbox_at_pull(j, t, inbox_white, inbox_n, pend, tot, own)
                 fsm[j] = SH.pull(sid, j, alpha, beta, inbox_white, inbox_n, ri, R_CONSUMED, pulled_a, pulled_b, side,
                                  decision, obs_start, theta, p_c)
             else:  # CHECK
@@ -964,6 +963,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             HEAP.sink(j, n, clock, heap, hpos)
             CL.move(j, xs[j], ys[j], cell_w, n_cells, c_head, c_nxt, c_prv, c_of)
 
+    deliveries_from_totals(n, ri, tot, own)
     write_outputs(ri, decision, xs, ys, ths, pulled_a, pulled_b, alpha, beta, theta, out_ri, out_rf)
     msg_count[0] = 0
     return covered

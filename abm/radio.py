@@ -44,12 +44,20 @@ def broadcast(i, t, value, n, xs, ys, comm_range, comm_r2, drop_p, drop_key, lat
     return q_len
 
 
+# the event kernel's paper radio (unlimited range, no drops, latency 1): every message reaches every other
+# robot, so the inboxes are kept as running totals, O(1) per message (`absorb_sends`): tot holds the totals
+# of all messages absorbed (white, count, deliveries before the run's end); own[k] robot k's own share of
+# them and (O_BASE_*) what its inbox had reached when it last pulled
+T_WHITE, T_N, T_DELIVERED = range(3)
+O_WHITE, O_N, O_DELIVERED, O_BASE_WHITE, O_BASE_N = range(5)
+
+
 @njit(cache=True, _nrt=False, inline="always")
-def _deliver(k, val, s, latency, n_steps, clock, inbox_white, inbox_n, ri, pend_tag, pend_w, pend_n):
+def _deliver(k, val, s, latency, n_steps, clock, inbox_white, inbox_n, ri, pend):
     """A message of step s reaches robot k: deliverable from step s + latency on. When robot k's clock is
     there already, any PULL of robot k from now on consumes it (the inbox); else it waits in robot k's
-    ring of pending deliveries, one slot per delivery step (a slot that still holds an older step's
-    messages, due before robot k's clock, empties into the inbox first)."""
+    ring of pending deliveries (pend[k, slot] = delivery step, white, count; one slot per delivery step: a
+    slot that still holds an older step's messages, due before robot k's clock, empties into the inbox)."""
     d = s + latency
     if d <= n_steps - 1:
         ri[k, R_DELIVERED] += 1
@@ -57,41 +65,60 @@ def _deliver(k, val, s, latency, n_steps, clock, inbox_white, inbox_n, ri, pend_
         inbox_white[k] += val
         inbox_n[k] += 1
         return
-    slot = d & (pend_tag.shape[1] - 1)
-    if pend_tag[k, slot] != d:
-        if pend_tag[k, slot] >= 0:
-            inbox_white[k] += pend_w[k, slot]
-            inbox_n[k] += pend_n[k, slot]
-        pend_tag[k, slot] = d
-        pend_w[k, slot] = 0
-        pend_n[k, slot] = 0
-    pend_w[k, slot] += val
-    pend_n[k, slot] += 1
+    slot = d & (pend.shape[1] - 1)
+    if pend[k, slot, 0] != d:
+        if pend[k, slot, 0] >= 0:
+            inbox_white[k] += pend[k, slot, 1]
+            inbox_n[k] += pend[k, slot, 2]
+        pend[k, slot, 0] = d
+        pend[k, slot, 1] = 0
+        pend[k, slot, 2] = 0
+    pend[k, slot, 1] += val
+    pend[k, slot, 2] += 1
 
 
 @njit(cache=True, _nrt=False)
-def due_pending(k, t, inbox_white, inbox_n, pend_tag, pend_w, pend_n):
-    """Robot k pulls at step t: its pending deliveries due by t enter its inbox."""
-    for slot in range(pend_tag.shape[1]):
-        if 0 <= pend_tag[k, slot] <= t:
-            inbox_white[k] += pend_w[k, slot]
-            inbox_n[k] += pend_n[k, slot]
-            pend_tag[k, slot] = -1
+def inbox_at_pull(k, t, inbox_white, inbox_n, pend, tot, own):
+    """Robot k pulls at step t: its inbox is complete (its pending deliveries due by t, or the running
+    totals less its own messages and what it consumed before)."""
+    if own.shape[0] > 0:
+        inbox_white[k] = tot[T_WHITE] - own[k, O_WHITE] - own[k, O_BASE_WHITE]
+        inbox_n[k] = tot[T_N] - own[k, O_N] - own[k, O_BASE_N]
+        own[k, O_BASE_WHITE] = tot[T_WHITE] - own[k, O_WHITE]  # (what the PULL consumes now)
+        own[k, O_BASE_N] = tot[T_N] - own[k, O_N]
+        return
+    if pend.shape[0] == 0:
+        return
+    for slot in range(pend.shape[1]):
+        if 0 <= pend[k, slot, 0] <= t:
+            inbox_white[k] += pend[k, slot, 1]
+            inbox_n[k] += pend[k, slot, 2]
+            pend[k, slot, 0] = -1
+
+
+@njit(cache=True, _nrt=False)
+def deliveries_from_totals(n, ri, tot, own):
+    """At the run's end (running totals): every robot received every other robot's messages."""
+    if own.shape[0] > 0:
+        for k in range(n):
+            ri[k, R_DELIVERED] = tot[T_DELIVERED] - own[k, O_DELIVERED]
 
 
 @njit(cache=True, _nrt=False)
 def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key, drop_p,
                  inbox_white, inbox_n, ri, latency, comm_range, clock, xs, ys, hx, hy, cell_w, n_cells, c_head,
-                 c_nxt, slack_m, rcv, pend_tag, pend_w, pend_n):
+                 c_nxt, slack_m, rcv, pend, tot, own):
     """Sends of steps absorbed .. upto - 1 (complete: every robot is past them) reach every other robot
     in range at send time (positions from the pose histories hx, hy), with their counter-based drops,
     exactly as `broadcast` enqueues them; receivers out of range count as dropped, as there. A finite
     range with a cell list (c_head non-empty) looks only at the robots whose current position is within
     range + slack_m of the sender (no robot is further than slack_m from where it stood at any step
-    still in the history). Returns the new `absorbed`."""
+    still in the history); the paper's radio (own non-empty) adds to the running totals. Returns the new
+    `absorbed`."""
     comm_r2 = comm_range * comm_range
     local = comm_range < math.inf
     cells = local and c_head.shape[0] > 0
+    totals = own.shape[0] > 0
     while absorbed < upto:
         s = absorbed
         slot = s & hmask
@@ -99,10 +126,18 @@ def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_va
             snd = b_sender[slot, e]
             seq = b_seq[slot, e]
             val = b_val[slot, e]
+            if totals:
+                tot[T_WHITE] += val
+                tot[T_N] += 1
+                own[snd, O_WHITE] += val
+                own[snd, O_N] += 1
+                if s + 1 <= n_steps - 1:
+                    tot[T_DELIVERED] += 1
+                    own[snd, O_DELIVERED] += 1
+                continue
             if cells:
-                sx = hx[snd, slot]
-                sy = hy[snd, slot]
-                m = query(sx, sy, comm_range + slack_m, snd, xs, ys, cell_w, n_cells, c_head, c_nxt, rcv)
+                m = query(hx[snd, slot], hy[snd, slot], comm_range + slack_m, snd, xs, ys, cell_w, n_cells, c_head,
+                          c_nxt, rcv)
             else:
                 m = n
             reached = 0
@@ -119,7 +154,7 @@ def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_va
                 if drop_p > 0.0 and rng.uniform01(rng.mix(rng.mix(drop_key[snd], uint64(seq)), uint64(k))) < drop_p:
                     ri[snd, R_DROPPED] += 1
                     continue
-                _deliver(k, val, s, latency, n_steps, clock, inbox_white, inbox_n, ri, pend_tag, pend_w, pend_n)
+                _deliver(k, val, s, latency, n_steps, clock, inbox_white, inbox_n, ri, pend)
             ri[snd, R_DROPPED] += n - 1 - reached
         b_cnt[slot] = 0
         absorbed += 1
