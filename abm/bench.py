@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import os
 import platform
 import subprocess
@@ -19,6 +18,7 @@ import numba
 
 from abm import api
 from abm import kernel as K
+from abm.bench_swarm import bench_swarm_sizes, format_swarm_table, swarm_scenario  # noqa: F401
 from abm.config import BenchConfig, ControllerConfig, RunConfig
 from abm.engine import simulate
 from abm.scenario import Scenario
@@ -94,64 +94,6 @@ def bench_kernel(cfg: RunConfig, ctrl: ControllerConfig, n_runs: int, ref_durati
     return row
 
 
-def swarm_scenario(cfg: RunConfig, n: int, duration_s: float) -> Scenario:
-    """n robots at the paper's density (4 per m^2) with 6.25 cm tiles: conf/swarm/n<N>.yaml."""
-    tiles = int(round(cfg.arena.tiles * math.sqrt(n / cfg.robot.n)))
-    arena = dataclasses.replace(cfg.arena, tiles=tiles, size_m=tiles * cfg.arena.size_m / cfg.arena.tiles)
-    robot = dataclasses.replace(cfg.robot, n=n, placement="sequential" if n > cfg.robot.n else cfg.robot.placement)
-    return Scenario(arena, robot, cfg.comms, dataclasses.replace(cfg.sim, duration_s=duration_s), cfg.fitness)
-
-
-SWARM_MIN_ROBOT_STEPS = 2_000_000  # per swarm-size timing
-SWARM_MAX_SEEDS = 400
-
-
-def bench_swarm_sizes(cfg: RunConfig, sizes, duration_s: float, ctrl: ControllerConfig) -> list[dict]:
-    """Single-threaded cost per robot-step as the swarm grows at constant density: the stepped kernel
-    with its cell list (from K.CELL_MIN_ROBOTS robots on), without it (all-pairs loops), and
-    sim.kernel=events (per-robot clocks up to kernel_async.ASYNC_MAX_ROBOTS, the stepped cell-list kernel above)."""
-    rows = []
-    variants = (("stepped", None), ("stepped", 10**9), ("events", None))
-    for n in sizes:
-        sc = swarm_scenario(cfg, int(n), duration_s)
-        # enough seeds for SWARM_MIN_ROBOT_STEPS per timing (one 20 s run of 4 robots lasts well under a
-        # millisecond: a single run's time was mostly noise)
-        n_seeds = max(1, min(SWARM_MAX_SEEDS, math.ceil(SWARM_MIN_ROBOT_STEPS / (n * sc.n_steps))))
-        seeds = list(range(1, 1 + n_seeds))
-        row = {"robots": int(n), "arena_m": sc.arena.size_m, "steps": sc.n_steps, "seeds": n_seeds}
-        for (kernel, cells), key in zip(variants, ("stepped", "stepped_no_cells", "events")):
-            simulate(sc, ctrl, [0], threads=1, kernel=kernel, cell_min_robots=cells)
-            t = _time(lambda: simulate(sc, ctrl, seeds, threads=1, kernel=kernel, cell_min_robots=cells))
-            row[f"{key}_ns_per_robot_step"] = t / (n * sc.n_steps * n_seeds) * 1e9
-        row["ns_per_robot_step"] = row["stepped_ns_per_robot_step"]
-        rows.append(row)
-    for key in ("stepped", "stepped_no_cells", "events"):
-        base = rows[0][f"{key}_ns_per_robot_step"] if rows else float("nan")
-        for r in rows:
-            r[f"{key}_vs_first"] = r[f"{key}_ns_per_robot_step"] / base
-    for r in rows:
-        r["vs_first"] = r["stepped_vs_first"]
-    return rows
-
-
-def format_swarm_table(rows: list[dict]) -> str:
-    head = (f"{'robots':>7} {'arena (m)':>10} {'seeds':>6} {'stepped ns/rs':>14} {'vs first':>9} {'no cells ns/rs':>15} "
-            f"{'vs first':>9} {'events ns/rs':>13} {'vs first':>9}")
-    lines = [head, "-" * len(head)]
-    for r in rows:
-        lines.append(
-            f"{r['robots']:>7} {r['arena_m']:>10.3f} {r.get('seeds', 1):>6} {r['stepped_ns_per_robot_step']:>14.1f} "
-            f"{r['stepped_vs_first']:>8.2f}x {r['stepped_no_cells_ns_per_robot_step']:>15.1f} "
-            f"{r['stepped_no_cells_vs_first']:>8.2f}x {r['events_ns_per_robot_step']:>13.1f} {r['events_vs_first']:>8.2f}x")
-    from abm.kernel_async import ASYNC_MAX_ROBOTS
-
-    lines.append(f"(1 thread, constant density, each timing over enough seeds for {SWARM_MIN_ROBOT_STEPS / 1e6:g} M "
-                 f"robot-steps (at most {SWARM_MAX_SEEDS}); ns/rs = nanoseconds per robot-step; stepped: cell list from "
-                 f"{K.CELL_MIN_ROBOTS} robots on; events: per-robot clocks up to {ASYNC_MAX_ROBOTS} robots, the "
-                 "stepped cell-list kernel above; radio broadcast stays O(n) per message)")
-    return "\n".join(lines)
-
-
 def bench_startup(repeat: int = 3) -> float:
     """Seconds for a fresh process to import abm and finish a 1 s run (numba cache already on disk)."""
     subprocess.run([sys.executable, "-c", _STARTUP], check=True, capture_output=True)  # fill the cache
@@ -220,7 +162,8 @@ def run_bench(cfg, presets: list[str], n_runs: int, ref_duration_s: float, out_d
         payload["table"] += "\n\n" + format_strategy_table(payload["strategies"])
     if bench.swarm_sizes:
         progress("bench: swarm sizes ...")
-        payload["swarm_sizes"] = bench_swarm_sizes(cfg, bench.swarm_sizes, bench.swarm_duration_s, PRESETS[presets[0]])
+        payload["swarm_sizes"] = bench_swarm_sizes(cfg, bench.swarm_sizes, bench.swarm_duration_s, PRESETS[presets[0]],
+                                                   progress=progress)
         payload["table"] += "\n\n" + format_swarm_table(payload["swarm_sizes"])
     if bench.scaling:
         payload["scaling"] = bench_scaling.bench_scaling(bench, progress=progress)

@@ -12,15 +12,19 @@ through three channels, and each is made exact:
   one at t has it as its current pose (and, if its index is lower, must move first: contact order);
   one behind t may be anywhere within one step length per step of its current pose, and must be
   provably out of reach, or the robot waits.
-- Messages (latency 1): a PULL at step t waits until every other robot has executed step t - 1,
-  so every message it may consume has been sent. Sends are kept per step and enter the inboxes
-  once every robot is past that step.
+- Messages (latency L): a PULL at step t waits until every other robot has executed step t - L,
+  so every message it may consume has been sent. Sends are kept per step and reach the robots in
+  range at send time (their pose histories) once every robot is past that step (abm.radio); a
+  message not yet due at its receiver's clock waits in that robot's ring of pending deliveries.
 - Series samples: every robot stops at the sample step; the sample is taken when all are there.
 
 The scheduler always resumes the robot with the lowest clock (lowest index on ties), which can
-always execute its next step, so the run makes progress. Results are bit-identical to the stepped
-kernel (tests/test_kernels.py); the time-stepped kernel remains the reference. Finite radio range,
-latencies other than 1 and message logs fall back to `kernel.simulate_run`'s synchronous event mode.
+always execute its next step, so the run makes progress. Large swarms (dims[D_CELL_MIN] robots on)
+keep the clocks in a heap (abm.schedule) and the current positions in a cell list (abm.cells): every
+clock stays within CELLS_HISTORY steps of the lowest, so the robots that can matter to a robot's run
+are those near it, and a step costs the same at any swarm size. Results are bit-identical to the
+stepped kernel (tests/test_kernels.py); the time-stepped kernel remains the reference. Message logs
+and strategies with timed events of their own run on `kernel.simulate_run`'s synchronous event mode.
 """
 
 from __future__ import annotations
@@ -48,7 +52,6 @@ from abm.kernel import (
     D_CELL_MIN,
     D_CHUNKS,
     D_DEC_CAP,
-    D_EVENTS,
     D_LATENCY,
     D_MSG_CAP,
     D_N,
@@ -275,8 +278,8 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
 def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correct,
                        out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
                        ser_cov, ser_read, msg_log, msg_count, hx, hy, b_sender, b_seq, b_val):
-    """One run (radio latency 1, unlimited range, no message log); same outputs as `kernel.simulate_run`.
-    hx, hy [n, history_length(n)] and b_sender, b_seq, b_val [history_length(n), n] are scratch (`workspace`):
+    """One run (no message log); same outputs as `kernel.simulate_run`.
+    hx, hy [n, h_len] and b_sender, b_seq, b_val [h_len, n] (h_len = history_length) are scratch (`workspace`):
     their contents on entry do not matter (nothing is read before this run writes it)."""
     n = dims[D_N]
     n_tiles = dims[D_TILES]

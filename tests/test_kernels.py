@@ -19,6 +19,7 @@ CASES = [
     ("20 robots in 1 m", OPT_U_PLUS, {"robot": {"n": 20}}),
     ("noise-free", EMPIRICAL, {"robot": {"sensor_noise_mm": 0.0}}),
     ("range, drops, latency 3", OPT_U_PLUS, {"comms": {"range_m": 0.3, "drop_prob": 0.3, "latency_steps": 3}}),
+    ("latency 7, range 0.5", OPT_U_PLUS, {"comms": {"range_m": 0.5, "latency_steps": 7}}),
     ("drops, colour flips (per-robot clocks)", OPT_U_PLUS,
      {"comms": {"drop_prob": 0.3}, "arena": {"colour_flip_prob": 0.1}}),
     ("one robot", OPT_U_MINUS, {"robot": {"n": 1}}),
@@ -42,8 +43,8 @@ def _assert_same(a, b):
 
 @pytest.mark.parametrize("name,ctrl,groups", CASES, ids=[c[0] for c in CASES])
 def test_event_mode_equals_stepped(name, ctrl, groups):
-    """Both event engines: the asynchronous one (per-robot clocks; used without a message log when the
-    radio has latency 1 and unlimited range) and the synchronous one (message logs, radio range)."""
+    """Both event engines: the asynchronous one (per-robot clocks; any radio, without a message log) and
+    the synchronous one (message logs)."""
     sc = Scenario.from_config(make_cfg(duration_s=900.0, **groups))
     seeds = list(range(6))
     a = simulate(sc, ctrl, seeds, kernel="stepped", series_every_steps=250)
@@ -72,15 +73,20 @@ def test_event_mode_skips_steps():
     assert b.robot_int[..., K.R_STEPPED].sum() < 0.7 * b.robot_int[..., K.R_STEPPED].size * sc.n_steps
 
 
-@pytest.mark.parametrize("n,kernel", [(40, "stepped"), (40, "events"), (120, "stepped"), (300, "events")])
-def test_cell_list_changes_nothing(n, kernel):
-    """Large swarms find neighbours through a cell list; results equal the all-pairs loops bit for bit
-    (crowded: the paper's density and a denser arena, so robots sense and block each other). 40 robots
-    with kernel=events run the per-robot clocks; 300 robots (above ASYNC_MAX_ROBOTS) the cell list."""
-    from abm.bench import swarm_scenario
+RADIOS = {"paper": {}, "local, drops, latency 2": {"comms": {"range_m": 0.1, "drop_prob": 0.2, "latency_steps": 2}}}
 
-    cfg = make_cfg()
-    for sc in (swarm_scenario(cfg, n, 60.0), Scenario.from_config(make_cfg(duration_s=60.0, robot={"n": n}))):
+
+@pytest.mark.parametrize("n,kernel,radio", [(40, "stepped", "paper"), (40, "events", "paper"),
+                                            (120, "stepped", "paper"), (300, "events", "paper"),
+                                            (300, "events", "local, drops, latency 2")])
+def test_cell_list_changes_nothing(n, kernel, radio):
+    """Large swarms find neighbours through a cell list; results equal the all-pairs loops bit for bit
+    (crowded: the paper's density and a denser arena, so robots sense and block each other). With
+    kernel=events the cell list holds the robots' current positions and the clocks are a heap."""
+    from abm.bench_swarm import swarm_scenario
+
+    cfg = make_cfg(**RADIOS[radio])
+    for sc in (swarm_scenario(cfg, n, 60.0), Scenario.from_config(make_cfg(duration_s=60.0, robot={"n": n}, **RADIOS[radio]))):
         if sc.arena.size_m == 1.0 and n > 60:
             continue  # cannot place 120 bodies in 1 m at random
         seeds = [0, 1, 2]

@@ -1,9 +1,10 @@
-"""Large swarms (issue 18, first steps): placement that scales, an event ring that grows, the n10000 and
-comms=local presets."""
+"""Large swarms (issue 18): placement that scales, an event ring that grows, the event kernel's cell list
+and heap of clocks at 2,000 and 10,000 robots, the swarm presets and their radio."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
@@ -71,3 +72,64 @@ def test_n10000_preset_uses_local_radio():
         assert cfg.robot.n / cfg.arena.size_m ** 2 == 4.0
         local = OmegaConf.to_object(compose("run", overrides=["comms=local"]))
         assert local.comms.range_m == 0.1 and local.robot.n == 4
+
+
+def test_cell_list_query_finds_every_robot_in_range_as_robots_move():
+    from abm import cells
+
+    gen = np.random.default_rng(3)
+    n = 60
+    xs, ys = gen.uniform(0, 2, n), gen.uniform(0, 2, n)
+    n_cells, cell_w, head, nxt, prv, cell_of = cells.allocate(n, 2.0, 0.3)
+    cells.build(xs, ys, n, cell_w, n_cells, head, nxt, prv, cell_of)
+    out = np.zeros(n, np.int64)
+    for _ in range(2000):
+        i = gen.integers(n)
+        xs[i], ys[i] = np.clip([xs[i] + gen.normal(0, 0.1), ys[i] + gen.normal(0, 0.1)], 0, 2)
+        cells.move(i, xs[i], ys[i], cell_w, n_cells, head, nxt, prv, cell_of)
+        x, y, r = gen.uniform(0, 2), gen.uniform(0, 2), gen.uniform(0, 0.8)
+        m = cells.query(x, y, r, i, xs, ys, cell_w, n_cells, head, nxt, out)
+        want = [k for k in np.flatnonzero((xs - x) ** 2 + (ys - y) ** 2 <= r * r) if k != i]
+        assert sorted(out[:m]) == want
+
+
+def test_clock_heap_root_is_the_lowest_clock_lowest_index_first():
+    from abm import schedule
+
+    gen = np.random.default_rng(5)
+    n = 37
+    clock = np.zeros(n, np.int64)
+    heap, pos = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    schedule.heap_init(n, heap, pos)
+    for _ in range(3000):
+        root = heap[0]
+        assert root == np.lexsort((np.arange(n), clock))[0]
+        rest = np.delete(clock, root)
+        assert schedule.second_min(n, 10**9, clock, heap) == rest.min()
+        for i in {root, int(gen.integers(n))}:  # the root, and sometimes another robot, move on
+            clock[i] += int(gen.integers(0, 4))
+            schedule.sink(i, n, clock, heap, pos)
+
+
+@pytest.mark.parametrize("n,range_m,duration_s", [(10_000, 0.1, 1.5), (2_000, None, 4.0)],
+                         ids=["n10000 local", "n2000 paper radio"])
+def test_event_kernel_runs_large_swarms_exactly(n, range_m, duration_s):
+    """The event kernel's heap of clocks and cell list of current positions at swarm sizes the unit
+    tests elsewhere do not reach: bit-identical to the stepped kernel (its own cell list)."""
+    from abm.bench_swarm import swarm_scenario
+    from test_kernels import _assert_same
+
+    sc = swarm_scenario(make_cfg(), n, duration_s, range_m)
+    a = simulate(sc, OPT_U_PLUS, [4], kernel="stepped", series_every_steps=60)
+    b = simulate(sc, OPT_U_PLUS, [4], kernel="events", series_every_steps=60)
+    _assert_same(a, b)
+    assert a.robot_int[..., K.R_CA_STEPS].sum() > 0 and a.robot_int[..., K.R_SENT].sum() > n
+
+
+def test_swarm_presets_radio():
+    hydra_conf.register()
+    with initialize_config_dir(config_dir=hydra_conf.CONF_DIR, version_base=None):
+        for preset, n, range_m in (("n20", 20, None), ("n100", 100, 0.1), ("n1000", 1000, 0.1)):
+            cfg = OmegaConf.to_object(compose("run", overrides=[f"swarm={preset}"]))
+            assert cfg.robot.n == n and cfg.comms.range_m == range_m
+            assert abs(cfg.robot.n / cfg.arena.size_m ** 2 - 4.0) < 0.05
