@@ -77,7 +77,7 @@ def _deliver(k, val, s, latency, n_steps, clock, inbox_white, inbox_n, ri, pend)
     pend[k, slot, 2] += 1
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, inline="always")
 def inbox_at_pull(k, t, inbox_white, inbox_n, pend, tot, own):
     """Robot k pulls at step t: its inbox is complete (its pending deliveries due by t, or the running
     totals less its own messages and what it consumed before)."""
@@ -104,6 +104,27 @@ def deliveries_from_totals(n, ri, tot, own):
             ri[k, R_DELIVERED] = tot[T_DELIVERED] - own[k, O_DELIVERED]
 
 
+@njit(cache=True, _nrt=False, inline="always")
+def absorb_totals(absorbed, upto, n_steps, hmask, b_cnt, b_sender, b_val, tot, own):
+    """`absorb_sends` for the paper's radio (running totals): few arguments, inlined (a call's array
+    arguments are reference-counted, and the four-robot kernel absorbs every few steps)."""
+    while absorbed < upto:
+        slot = absorbed & hmask
+        for e in range(b_cnt[slot]):
+            snd = b_sender[slot, e]
+            val = b_val[slot, e]
+            tot[T_WHITE] += val
+            tot[T_N] += 1
+            own[snd, O_WHITE] += val
+            own[snd, O_N] += 1
+            if absorbed + 1 <= n_steps - 1:
+                tot[T_DELIVERED] += 1
+                own[snd, O_DELIVERED] += 1
+        b_cnt[slot] = 0
+        absorbed += 1
+    return absorbed
+
+
 @njit(cache=True, _nrt=False)
 def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key, drop_p,
                  inbox_white, inbox_n, ri, latency, comm_range, clock, xs, ys, hx, hy, cell_w, n_cells, c_head,
@@ -118,7 +139,8 @@ def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_va
     comm_r2 = comm_range * comm_range
     local = comm_range < math.inf
     cells = local and c_head.shape[0] > 0
-    totals = own.shape[0] > 0
+    if own.shape[0] > 0:
+        return absorb_totals(absorbed, upto, n_steps, hmask, b_cnt, b_sender, b_val, tot, own)
     while absorbed < upto:
         s = absorbed
         slot = s & hmask
@@ -126,15 +148,6 @@ def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_va
             snd = b_sender[slot, e]
             seq = b_seq[slot, e]
             val = b_val[slot, e]
-            if totals:
-                tot[T_WHITE] += val
-                tot[T_N] += 1
-                own[snd, O_WHITE] += val
-                own[snd, O_N] += 1
-                if s + 1 <= n_steps - 1:
-                    tot[T_DELIVERED] += 1
-                    own[snd, O_DELIVERED] += 1
-                continue
             if cells:
                 m = query(hx[snd, slot], hy[snd, slot], comm_range + slack_m, snd, xs, ys, cell_w, n_cells, c_head,
                           c_nxt, rcv)
