@@ -162,6 +162,15 @@ def _pose_at(i, t, ct, xs, ys, hx, hy, hmask, step_m):
     return xs[i], ys[i], step_m * (t - ct)
 
 
+@njit(cache=True, _nrt=False, inline="always")
+def _other(q, j, cand, cells):
+    """Robot j's q-th candidate: with a cell list the q-th robot found near it, else the q-th other robot
+    (index order; computed, not loaded, so the compiler knows it is a valid index)."""
+    if cells:
+        return cand[q]
+    return q + 1 if q >= j else q
+
+
 @njit(cache=True, _nrt=False)
 def _is_member(i, members, m):
     for q in range(m):
@@ -173,7 +182,7 @@ def _is_member(i, members, m):
 @njit(cache=True, _nrt=False)
 def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, fwd, phase, pause_ctr, tau,
                          seg_x, seg_y, seg_dx, seg_dy, seg_k, hx, hy, hmask, noise_key, layout, size_m, radius_m,
-                         step_m, range_mm, noise_mm, d_mm, band_mm, reach, members, mx, my, cand, cb, m_cand, r_member):
+                         step_m, range_mm, noise_mm, d_mm, band_mm, reach, members, mx, my, cand, cells, m_cand, r_member):
     """Robots pressed against each other stand still: how many steps from t can the cluster around
     robot j (robots within `reach` of a member, all at clock t) skip in closed form?
 
@@ -182,7 +191,7 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
     nobody moves), with no observation tick and its forward count left. Each RW member's front
     readings are then fixed (walls and the other members' bodies) and only its counter-based noise
     changes from step to step. Every other robot must stay out of reach (one step length per step,
-    plus how far its clock lags). Only the robots cand[cb:cb + m_cand] may matter (robot j's candidates), as long
+    plus how far its clock lags). Only robot j's candidates may matter (`_other`), as long
     as every member lies within r_member of robot j: a cluster that reaches further is not skipped.
     Returns (steps, members); members[:m] are written."""
     min_d2 = 4.0 * radius_m * radius_m
@@ -194,7 +203,7 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
         a = members[head]
         head += 1
         for c in range(m_cand):
-            i = cand[cb + c]
+            i = _other(c, j, cand, cells)
             if _is_member(i, members, m):
                 continue
             ct = clock[i]
@@ -240,7 +249,7 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
     for q in range(m):
         a = members[q]
         for c in range(m_cand):
-            i = cand[cb + c]
+            i = _other(c, j, cand, cells)
             if _is_member(i, members, m):
                 continue
             ct = clock[i]
@@ -413,14 +422,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     # its neighbours ask about, and robot j strays at most as far while it runs: the robots further than
     # r_cand from robot j when it resumes cannot matter to any test of its run (each reaches at most
     # 3 h_len step lengths beyond its radius; a cluster of robots standing still together may reach r_member)
-    cand = np.zeros(max(n if use_cells else n * (n - 1), 1), np.int64)  # robot j's: cand[cb:cb + m_cand]
-    if not use_cells:  # small swarms: all others, in index order
-        q = 0
-        for j in range(n):
-            for i in range(n):
-                if i != j:
-                    cand[q] = i
-                    q += 1
+    cand = np.zeros(n if use_cells else 0, np.int64)  # robot j's candidates (`_other`)
     r_member = 2.0 * r_rw if use_cells else math.inf
     r_cand = max(max(r_alone, gap_m), max(r_ca, 3.0 * r_rw)) + 5.0 * h_len * step_m + 1e-6
     n_cells = 1
@@ -505,10 +507,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
         # the robots that may matter to robot j while it runs: all others, or those the cell list finds near it
         if use_cells:
             m_cand = CL.query(xs[j], ys[j], r_cand, j, xs, ys, cell_w, n_cells, c_head, c_nxt, cand)
-            cb = 0
         else:
             m_cand = n - 1
-            cb = j * (n - 1)
 
         # -- run robot j until it must wait for another
         first = True
@@ -608,7 +608,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 if k > 0:
                     if t + k > alone_until:  # else no robot can come within reach of the window
                         for q in range(m_cand):
-                            i = cand[cb + q]
+                            i = _other(q, j, cand, use_cells)
                             ct = clock[i]
                             if ct > t:
                                 px = hxf[uint64(i) * uh + uint64(t & hmask)]
@@ -746,7 +746,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 ny = seg_y[j] + kk * seg_dy[j]
                 touching = False
                 for q in range(m_cand):
-                    i = cand[cb + q]
+                    i = _other(q, j, cand, use_cells)
                     if clock[i] == t and (nx - xs[i]) * (nx - xs[i]) + (ny - ys[i]) * (ny - ys[i]) < min_d2:
                         touching = True
                         break
@@ -755,7 +755,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 for q in range(m_cand):
                     if not touching:
                         break
-                    i = cand[cb + q]
+                    i = _other(q, j, cand, use_cells)
                     ct = clock[i]
                     if ct > t:
                         px = hxf[uint64(i) * uh + uint64(t & hmask)]
@@ -775,7 +775,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     k, m_cl = static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, fwd, phase,
                                                    pause_ctr, tau, seg_x, seg_y, seg_dx, seg_dy, seg_k, hx, hy, hmask,
                                                    noise_key, layout, size_m, radius_m, step_m, range_mm, noise_mm,
-                                                   d_mm, band_mm, r_rw, members, mx_cl, my_cl, cand, cb, m_cand, r_member)
+                                                   d_mm, band_mm, r_rw, members, mx_cl, my_cl, cand, use_cells, m_cand, r_member)
                     if k > 0:
                         for q in range(m_cl):
                             i = members[q]
@@ -806,7 +806,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             if reach > 0.0 and t > alone_until:
                 r2 = reach * reach
                 for q in range(m_cand):
-                    i = cand[cb + q]
+                    i = _other(q, j, cand, use_cells)
                     ct = clock[i]
                     if ct > t:
                         px = hxf[uint64(i) * uh + uint64(t & hmask)]
@@ -845,7 +845,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     # how long robot j stays alone: gap_i = (distance - lag - r_alone) closes by <= 2 step_m a step
                     q_alone = limit - t
                     for q in range(m_cand):
-                        i = cand[cb + q]
+                        i = _other(q, j, cand, use_cells)
                         px, py, lag_m = _pose_at(i, t, clock[i], xs, ys, hx, hy, hmask, step_m)
                         dx = xs[j] - px
                         dy = ys[j] - py

@@ -60,3 +60,12 @@ def test_cache_dir_changes_with_kernel_sources(tmp_path):
     (tmp_path / "rng.py").write_text("x = 2\n")
     assert numba_cache.source_hash(tmp_path) != h1
     assert math.isfinite(len(h1)) and len(h1) == 16
+
+
+def test_every_compiled_module_keys_the_cache():
+    """A module with numba functions left out of KERNEL_MODULES could run stale inside a cached kernel."""
+    from pathlib import Path
+
+    pkg = Path(numba_cache.__file__).parent
+    compiled = {str(p.relative_to(pkg)) for p in pkg.rglob("*.py") if "@njit" in p.read_text()}
+    assert compiled <= set(numba_cache.KERNEL_MODULES)
