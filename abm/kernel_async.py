@@ -162,15 +162,6 @@ def _pose_at(i, t, ct, xs, ys, hx, hy, hmask, step_m):
     return xs[i], ys[i], step_m * (t - ct)
 
 
-@njit(cache=True, _nrt=False, inline="always")
-def _other(q, j, cand, cells):
-    """Robot j's q-th candidate: with a cell list the q-th robot found near it, else the q-th other robot
-    (index order; computed, not loaded, so the compiler knows it is a valid index)."""
-    if cells:
-        return cand[q]
-    return q + 1 if q >= j else q
-
-
 @njit(cache=True, _nrt=False)
 def _is_member(i, members, m):
     for q in range(m):
@@ -191,7 +182,8 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
     nobody moves), with no observation tick and its forward count left. Each RW member's front
     readings are then fixed (walls and the other members' bodies) and only its counter-based noise
     changes from step to step. Every other robot must stay out of reach (one step length per step,
-    plus how far its clock lags). Only robot j's candidates may matter (`_other`), as long
+    plus how far its clock lags). Only robot j's candidates may matter (cand[:m_cand] with
+    a cell list, else all m_cand = n robots), as long
     as every member lies within r_member of robot j: a cluster that reaches further is not skipped.
     Returns (steps, members); members[:m] are written."""
     min_d2 = 4.0 * radius_m * radius_m
@@ -203,7 +195,9 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
         a = members[head]
         head += 1
         for c in range(m_cand):
-            i = _other(c, j, cand, cells)
+            i = cand[c] if cells else c
+            if i == j:
+                continue
             if _is_member(i, members, m):
                 continue
             ct = clock[i]
@@ -249,7 +243,9 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
     for q in range(m):
         a = members[q]
         for c in range(m_cand):
-            i = _other(c, j, cand, cells)
+            i = cand[c] if cells else c
+            if i == j:
+                continue
             if _is_member(i, members, m):
                 continue
             ct = clock[i]
@@ -422,7 +418,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     # its neighbours ask about, and robot j strays at most as far while it runs: the robots further than
     # r_cand from robot j when it resumes cannot matter to any test of its run (each reaches at most
     # 3 h_len step lengths beyond its radius; a cluster of robots standing still together may reach r_member)
-    cand = np.zeros(n if use_cells else 0, np.int64)  # robot j's candidates (`_other`)
+    cand = np.zeros(n if use_cells else 0, np.int64)  # robot j's candidates: cand[:m_cand], or all n robots
     r_member = 2.0 * r_rw if use_cells else math.inf
     r_cand = max(max(r_alone, gap_m), max(r_ca, 3.0 * r_rw)) + 5.0 * h_len * step_m + 1e-6
     n_cells = 1
@@ -508,7 +504,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
         if use_cells:
             m_cand = CL.query(xs[j], ys[j], r_cand, j, xs, ys, cell_w, n_cells, c_head, c_nxt, cand)
         else:
-            m_cand = n - 1
+            m_cand = n  # (robot j itself is skipped)
 
         # -- run robot j until it must wait for another
         first = True
@@ -608,7 +604,9 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 if k > 0:
                     if t + k > alone_until:  # else no robot can come within reach of the window
                         for q in range(m_cand):
-                            i = _other(q, j, cand, use_cells)
+                            i = cand[q] if use_cells else q
+                            if i == j:
+                                continue
                             ct = clock[i]
                             if ct > t:
                                 px = hxf[uint64(i) * uh + uint64(t & hmask)]
@@ -746,7 +744,9 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 ny = seg_y[j] + kk * seg_dy[j]
                 touching = False
                 for q in range(m_cand):
-                    i = _other(q, j, cand, use_cells)
+                    i = cand[q] if use_cells else q
+                    if i == j:
+                        continue
                     if clock[i] == t and (nx - xs[i]) * (nx - xs[i]) + (ny - ys[i]) * (ny - ys[i]) < min_d2:
                         touching = True
                         break
@@ -755,7 +755,9 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 for q in range(m_cand):
                     if not touching:
                         break
-                    i = _other(q, j, cand, use_cells)
+                    i = cand[q] if use_cells else q
+                    if i == j:
+                        continue
                     ct = clock[i]
                     if ct > t:
                         px = hxf[uint64(i) * uh + uint64(t & hmask)]
@@ -806,7 +808,9 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             if reach > 0.0 and t > alone_until:
                 r2 = reach * reach
                 for q in range(m_cand):
-                    i = _other(q, j, cand, use_cells)
+                    i = cand[q] if use_cells else q
+                    if i == j:
+                        continue
                     ct = clock[i]
                     if ct > t:
                         px = hxf[uint64(i) * uh + uint64(t & hmask)]
@@ -845,7 +849,9 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     # how long robot j stays alone: gap_i = (distance - lag - r_alone) closes by <= 2 step_m a step
                     q_alone = limit - t
                     for q in range(m_cand):
-                        i = _other(q, j, cand, use_cells)
+                        i = cand[q] if use_cells else q
+                        if i == j:
+                            continue
                         px, py, lag_m = _pose_at(i, t, clock[i], xs, ys, hx, hy, hmask, step_m)
                         dx = xs[j] - px
                         dy = ys[j] - py
