@@ -19,7 +19,7 @@ import time
 from abm.config import ControllerConfig, RunConfig
 from abm.scenario import Scenario
 
-SWARM_MIN_ROBOT_STEPS = 2_000_000  # per timing
+SWARM_MIN_ROBOT_STEPS = 20_000_000  # per timing (4 robots x 300 s: 134 seeds)
 SWARM_MAX_SEEDS = 400
 STEPPED_UNLIMITED_MAX = 1000
 LOCAL_RANGE_M = 0.1  # conf/comms/local.yaml

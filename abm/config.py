@@ -138,7 +138,7 @@ class BenchConfig:
     """`abm bench`: the canonical scenario timed single-threaded, batched and in pure Python."""
 
     presets: list[str] = field(default_factory=lambda: ["empirical", "optimized_u_minus"])
-    n_runs: int = 8
+    n_runs: int = 128  # seeds per canonical timing (issue 18: at least 128)
     duration_s: float = 3600.0
     reference_duration_s: float = 20.0
     out_dir: str = "outputs/bench"
@@ -149,10 +149,10 @@ class BenchConfig:
     scaling_duration_s: float = 3600.0
     scaling_workers: int = 2
     scaling_repeat: int = 2  # best of this many timings of local and of dask
-    swarm_sizes: list[int] = field(default_factory=lambda: [4, 20, 100, 1000])  # [] to skip
+    swarm_sizes: list[int] = field(default_factory=lambda: [4, 100, 1000, 10_000])  # [] to skip (abm.bench_swarm)
     # decision strategies timed on the canonical scenario (their defaults, the empirical walk); [] to skip
     strategies: list[str] = field(default_factory=lambda: ["chiu2023", "individual", "ebert2020", "dmvd", "dmmd", "dc"])
-    swarm_duration_s: float = 20.0  # simulated seconds per swarm-size timing
+    swarm_duration_s: float = 300.0  # simulated seconds per swarm-size timing (short runs time their start-up)
     arena: ArenaConfig = field(default_factory=ArenaConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     comms: CommsConfig = field(default_factory=CommsConfig)

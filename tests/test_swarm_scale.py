@@ -133,3 +133,20 @@ def test_swarm_presets_radio():
             cfg = OmegaConf.to_object(compose("run", overrides=[f"swarm={preset}"]))
             assert cfg.robot.n == n and cfg.comms.range_m == range_m
             assert abs(cfg.robot.n / cfg.arena.size_m ** 2 - 4.0) < 0.05
+
+
+def test_bench_swarm_sizes_rows(monkeypatch):
+    from abm import bench_swarm
+    from abm.config import ControllerConfig
+
+    monkeypatch.setattr(bench_swarm, "SWARM_MIN_ROBOT_STEPS", 1000)
+    monkeypatch.setattr(bench_swarm, "STEPPED_UNLIMITED_MAX", 10)
+    rows = bench_swarm.bench_swarm_sizes(make_cfg(), [4, 40], 2.0, ControllerConfig(), memory=False,
+                                         progress=lambda _: None)
+    assert [r["robots"] for r in rows] == [4, 40] and abs(40 / rows[1]["arena_m"] ** 2 - 4.0) < 0.2
+    assert rows[0]["events_unlimited_vs_first"] == 1.0
+    assert rows[1]["stepped_unlimited_ns_per_robot_step"] is None and rows[1]["events_unlimited_vs_stepped"] is None
+    for r in rows:
+        assert r["events_local_vs_stepped"] == r["events_local_ns_per_robot_step"] / r["stepped_local_ns_per_robot_step"]
+    table = bench_swarm.format_swarm_table(rows)
+    assert table.splitlines()[3].split()[9] == "n/a" != table.splitlines()[2].split()[9]  # stepped, unlimited
