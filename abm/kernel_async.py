@@ -435,7 +435,10 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     heap = np.zeros(n, np.int64)
     hpos = np.zeros(n, np.int64)
     HEAP.heap_init(n, heap, hpos)
-    slack_m = (h_len + 1) * step_m + 1e-9
+    # a broadcast's receivers: within range + slack_m of the sender by their current positions (each within
+    # h_len + 1 step lengths of where it stood at the send), and the running robot's cell is where it
+    # resumed (up to h_len step lengths back): the cells searched reach that much further
+    slack_m = 2.0 * (h_len + 1) * step_m + 1e-9
     # radio latency > 1: deliveries not yet due at the receiver's clock wait in a ring of delivery steps
     l_ring = 1
     while l_ring < latency:

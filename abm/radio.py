@@ -132,9 +132,10 @@ def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_va
     """Sends of steps absorbed .. upto - 1 (complete: every robot is past them) reach every other robot
     in range at send time (positions from the pose histories hx, hy), with their counter-based drops,
     exactly as `broadcast` enqueues them; receivers out of range count as dropped, as there. A finite
-    range with a cell list (c_head non-empty) looks only at the robots whose current position is within
-    range + slack_m of the sender (no robot is further than slack_m from where it stood at any step
-    still in the history); the paper's radio (own non-empty) adds to the running totals. Returns the new
+    range with a cell list (c_head non-empty) looks only at the cells within range + slack_m of the sender
+    (slack_m: how far a robot may now be from where it stood at any step still in the history, plus how
+    far the running robot may be from the cell it is listed in); the paper's radio (own non-empty) adds
+    to the running totals. Returns the new
     `absorbed`."""
     comm_r2 = comm_range * comm_range
     local = comm_range < math.inf

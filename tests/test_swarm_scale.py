@@ -111,8 +111,8 @@ def test_clock_heap_root_is_the_lowest_clock_lowest_index_first():
             schedule.sink(i, n, clock, heap, pos)
 
 
-@pytest.mark.parametrize("n,range_m,duration_s", [(10_000, 0.1, 1.5), (2_000, None, 4.0)],
-                         ids=["n10000 local", "n2000 paper radio"])
+@pytest.mark.parametrize("n,range_m,duration_s", [(10_000, 0.1, 1.5), (2_000, None, 4.0), (1_000, 0.34, 6.0)],
+                         ids=["n10000 local", "n2000 paper radio", "n1000 range of a cell"])
 def test_event_kernel_runs_large_swarms_exactly(n, range_m, duration_s):
     """The event kernel's heap of clocks and cell list of current positions at swarm sizes the unit
     tests elsewhere do not reach: bit-identical to the stepped kernel (its own cell list)."""
