@@ -29,17 +29,22 @@ def cell_of_point(x, y, cell_w, n_cells):
     return cy * n_cells + cx
 
 
+@njit(cache=True, _nrt=False, inline="always")
+def _link(i, c, head, nxt, prv, cell_of):
+    """Robot i at the head of cell c's list."""
+    cell_of[i] = c
+    prv[i] = -1
+    nxt[i] = head[c]
+    if head[c] >= 0:
+        prv[head[c]] = i
+    head[c] = i
+
+
 @njit(cache=True, _nrt=False)
 def build(xs, ys, n, cell_w, n_cells, head, nxt, prv, cell_of):
     """Every robot into the cell of its current position (head must hold -1 everywhere)."""
     for i in range(n):
-        c = cell_of_point(xs[i], ys[i], cell_w, n_cells)
-        cell_of[i] = c
-        prv[i] = -1
-        nxt[i] = head[c]
-        if head[c] >= 0:
-            prv[head[c]] = i
-        head[c] = i
+        _link(i, cell_of_point(xs[i], ys[i], cell_w, n_cells), head, nxt, prv, cell_of)
 
 
 @njit(cache=True, _nrt=False)
@@ -55,12 +60,7 @@ def move(i, x, y, cell_w, n_cells, head, nxt, prv, cell_of):
         head[old] = nxt[i]
     if nxt[i] >= 0:
         prv[nxt[i]] = prv[i]
-    cell_of[i] = c
-    prv[i] = -1
-    nxt[i] = head[c]
-    if head[c] >= 0:
-        prv[head[c]] = i
-    head[c] = i
+    _link(i, c, head, nxt, prv, cell_of)
 
 
 @njit(cache=True, _nrt=False)
