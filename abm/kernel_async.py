@@ -800,6 +800,13 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             # one step t of robot j: may it go, and which robots can it sense or touch?
             if st == PULL and others_min < t - latency + 1:
                 break  # a robot has not sent all it may send before t - latency + 1 (deliverable by t)
+            if st == PULL and not totals and absorbed < min(t, others_min):
+                waiting = False
+                for q in range(absorbed, min(t, others_min)):
+                    waiting = waiting or b_cnt[q & hmask] > 0
+                if waiting:
+                    break  # sends deliverable by t to absorb first: the next round starts with them (one call site)
+                absorbed = min(t, others_min)
             if st == RW:
                 reach = r_rw
             elif st == CA:
@@ -924,14 +931,11 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     bucket_send(t & hmask, j, value, ri, b_cnt, b_sender, b_seq, b_val)
                 fsm[j] = PULL
             elif st == PULL:
-                # every other robot has executed step t - latency: all sends deliverable by t are complete
-                upto = min(t, others_min)
+                # every other robot has executed step t - latency: all sends deliverable by t are complete (and
+                # absorbed, but with the paper radio's totals)
                 if totals:
-                    absorbed = absorb_totals(absorbed, upto, n_steps, hmask, b_cnt, b_sender, b_val, tot, own)
-                else:
-                    absorbed = absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key,
-                                            drop_p, inbox_white, inbox_n, ri, latency, comm_range, clock, xs, ys, hx, hy,
-                                            cell_w, n_cells, c_head, c_nxt, slack_m, rcv, pend, tot, own)
+                    absorbed = absorb_totals(absorbed, min(t, others_min), n_steps, hmask, b_cnt, b_sender, b_val, tot,
+                                             own)
                 inbox_at_pull(j, t, inbox_white, inbox_n, pend, tot, own)
                 fsm[j] = SH.pull(sid, j, alpha, beta, inbox_white, inbox_n, ri, R_CONSUMED, pulled_a, pulled_b, side,
                                  decision, obs_start, theta, p_c)
