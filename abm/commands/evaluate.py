@@ -4,8 +4,9 @@ A grid is groups ("<u-|u+>/<controller preset>") x surfaces (`grid.patterns`, la
 empty: the arena's own) x fill ratios x seeds, all of one duration. Every
 run's id is the engine's hash of its effective config and seed, so a campaign is resumable: runs
 already in the store are skipped, the rest are simulated in chunks of at most `sim.batch_size` runs
-(one batched engine call each, one task of the `executor` group: `local` process pool, `inline`, or
-`dask`), and this process writes each chunk's tables as soon as its task completes, `runs` last.
+(one batched engine call each, one task of the `executor` group: `threads` of this process (default),
+`local` process pool, `inline`, or `dask`), and this process writes each chunk's tables as soon as its
+task completes (in a writer thread, while the next chunks compute), `runs` last.
 A kill loses at most the chunks in flight; a lost Dask worker loses nothing (its tasks are re-run
 elsewhere, and workers never write). The summary (`summary.md`, `summary.parquet`) and the figures
 are then made from the store only, into `<out_dir>/<campaign>/`; a grid with `difficulty: true`
@@ -16,10 +17,13 @@ rank correlations, figures against each surface metric and a gallery of example 
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import math
 import sys
+import threading
 import time
-from concurrent.futures import FIRST_COMPLETED, Executor, wait
+from collections import deque
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,7 +31,7 @@ import hydra
 from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
-from abm import analysis, api, executors, figures, hydra_conf, patterns, store, validate
+from abm import analysis, api, executors, hydra_conf, patterns, store, validate
 from abm import config as C
 from abm.errors import ConfigError
 from abm.executors import ExecutorConfig
@@ -63,7 +67,7 @@ class EvaluateConfig(C.ScenarioGroups):
     grid: GridConfig = field(default_factory=GridConfig)
     # series at 1 s of simulated time: belief and coverage over time (Figure 5)
     record: C.RecordConfig = field(default_factory=lambda: C.RecordConfig(series_every_s=1.0))
-    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
+    executor: ExecutorConfig = field(default_factory=lambda: ExecutorConfig(kind="threads"))
     progress: bool = True
 
 
@@ -185,7 +189,7 @@ def plan(cfg: EvaluateConfig) -> list[Job]:
                     raise ConfigError("grid.groups", g, f"runs exactly the same controller as {hashes[h]!r}")
                 hashes[h] = g
                 for k in seeds:
-                    jobs.append(Job(g, float(f), k, ctrl, api.run_id(rc, ctrl, k), surface))
+                    jobs.append(Job(g, float(f), k, ctrl, api.run_id_of(h, k), surface))
     return jobs
 
 
@@ -242,7 +246,8 @@ def simulate(cfg: EvaluateConfig, jobs: list[Job], executor: Executor | None = N
              todo: list[Job] | None = None) -> int:
     """Run every job whose id is not yet stored, as chunks on `executor` (default: the one of
     `cfg.executor`, opened and closed here); this process writes each chunk's tables as its task
-    completes. Returns how many ran."""
+    completes, in a writer thread (in order, one chunk at a time), so the next chunks compute while
+    one is written (the kernel releases the GIL: with executor=inline too). Returns how many ran."""
     if todo is None:
         todo = pending(cfg, jobs)
     if not todo:
@@ -274,7 +279,18 @@ def simulate(cfg: EvaluateConfig, jobs: list[Job], executor: Executor | None = N
                                   [j.controller for j in chunk], cfg.record.series_every_s, threads)
             inflight[fut] = chunk
 
+    writes: deque[Future] = deque()  # chunks handed to the writer thread, oldest first
+
+    def write(tables, chunk) -> None:
+        # at most one chunk waits behind the one being written (memory); a failed write raises here
+        while len(writes) > 1 or (writes and writes[0].done()):
+            writes.popleft().result()
+        fut = writer.submit(store.write_tables, cfg.store.root, cfg.campaign, tables)
+        fut.add_done_callback(lambda f, n=len(chunk): f.cancelled() or f.exception() is not None or bar.update(n))
+        writes.append(fut)
+
     bar = _progress_bar(len(todo), cfg, len(jobs) - len(todo))
+    writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="abm-evaluate-writer")
     try:
         top_up()
         while inflight:
@@ -283,16 +299,33 @@ def simulate(cfg: EvaluateConfig, jobs: list[Job], executor: Executor | None = N
                 chunk = inflight.pop(fut)
                 tables = fut.result()
                 _check_chunk(tables, chunk)
-                store.write_tables(cfg.store.root, cfg.campaign, tables)
-                bar.update(len(chunk))
+                write(tables, chunk)
             top_up()
+        while writes:
+            writes.popleft().result()
     except BaseException:
         for fut in inflight:
             fut.cancel()
         raise
     finally:
+        writer.shutdown(wait=True)  # chunks already handed over are written whole (or not at all)
         bar.close()
     return len(todo)
+
+
+REPORT_MODULES = ("scipy.stats", "abm.figures")  # matplotlib and scipy.stats: over a second of imports
+
+
+def preload_report_modules() -> threading.Thread:
+    """Import what the report needs in a daemon thread while the grid runs (the kernels do not need the
+    GIL), instead of before the grid starts or after it ends."""
+    def load() -> None:
+        for name in REPORT_MODULES:
+            importlib.import_module(name)
+
+    thread = threading.Thread(target=load, name="abm-preload", daemon=True)
+    thread.start()
+    return thread
 
 
 def report(cfg: EvaluateConfig, jobs: list[Job]) -> Path:
@@ -305,6 +338,8 @@ def report(cfg: EvaluateConfig, jobs: list[Job]) -> Path:
     title = (f"abm evaluate — campaign {cfg.campaign}: {summary['n_runs'].sum()} runs of "
              f"{cfg.sim.duration_s:g} s, seeds {cfg.seed}..{cfg.seed + cfg.n_seeds - 1}")
     analysis.write_summary(summary, out, title=title)
+    from abm import figures
+
     paths = figures.save_figures(cfg.store.root, cfg.campaign, out, fitness=cfg.fitness,
                                  n_tiles=cfg.arena.tiles ** 2, run_ids=ids)
     if cfg.grid.difficulty:
@@ -340,6 +375,8 @@ def evaluate(cfg: EvaluateConfig) -> Path | None:
             if cfg.report:
                 store.check_writable(Path(cfg.out_dir) / cfg.campaign)
             print(f"abm evaluate: executor {executors.describe(ex)}", flush=True)
+            if cfg.report:
+                preload_report_modules()
             n = simulate(cfg, jobs, ex, todo)
         print(f"abm evaluate: {n} runs in {time.perf_counter() - t0:.1f} s", flush=True)
     elif cfg.report:
