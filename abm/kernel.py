@@ -51,7 +51,7 @@ from abm.strategies import hooks as SH
 from abm.fsm import check, observe, write_outputs  # noqa: F401
 from abm.motion import (SPIN_TABLE_STEPS, _centre_limit, spin_cos_sin, spin_table, walk_redraw,  # noqa: F401
                         whole_steps)
-from abm.radio import broadcast, grown_queue  # noqa: F401
+from abm.radio import broadcast, enqueue_broadcast, grown_queue  # noqa: F401
 from abm.skip import (_band_at, _band_reads_below, _band_steps, _front_in_band, _front_wall_margin,  # noqa: F401
                       _triggers, front_body_gap_m, rw_window, trivial_steps, wall_reading_mm, wall_trivial_steps)
 
@@ -350,13 +350,10 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                 value = SH.timer(sid, i, t, strat_key, ss, sf, decision, ri, dec_step, dec_val, dec_cap, strat_next,
                                  ci, cf)
                 if value != SH.NO_MESSAGE:
-                    if q_len + n > q_cap:
-                        q_step, q_send, q_sender, q_recv, q_val = grown_queue(q_step, q_send, q_sender, q_recv,
-                                                                              q_val, q_head, q_len, n)
-                        q_head = 0
-                        q_cap = q_step.shape[0]
-                    q_len = broadcast(i, t, value, n, xs, ys, comm_range, comm_r2, drop_p, drop_key, latency, ri,
-                                      q_step, q_send, q_sender, q_recv, q_val, q_head, q_len, q_cap)
+                    q_step, q_send, q_sender, q_recv, q_val, q_head, q_len = enqueue_broadcast(
+                        i, t, value, n, xs, ys, comm_range, comm_r2, drop_p, drop_key, latency, ri, q_step, q_send,
+                        q_sender, q_recv, q_val, q_head, q_len)
+                    q_cap = q_step.shape[0]
             st = fsm[i]
             if st == CA:
                 ca_run[i] += 1
@@ -408,13 +405,10 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
             elif st == SEND:
                 value = SH.message_value(sid, decision[i], last_colour[i], feedback)
                 if value != SH.NO_MESSAGE:
-                    if q_len + n > q_cap:
-                        q_step, q_send, q_sender, q_recv, q_val = grown_queue(q_step, q_send, q_sender, q_recv,
-                                                                              q_val, q_head, q_len, n)
-                        q_head = 0
-                        q_cap = q_step.shape[0]
-                    q_len = broadcast(i, t, value, n, xs, ys, comm_range, comm_r2, drop_p, drop_key, latency, ri,
-                                      q_step, q_send, q_sender, q_recv, q_val, q_head, q_len, q_cap)
+                    q_step, q_send, q_sender, q_recv, q_val, q_head, q_len = enqueue_broadcast(
+                        i, t, value, n, xs, ys, comm_range, comm_r2, drop_p, drop_key, latency, ri, q_step, q_send,
+                        q_sender, q_recv, q_val, q_head, q_len)
+                    q_cap = q_step.shape[0]
                 fsm[i] = PULL
             elif st == PULL:
                 fsm[i] = SH.pull(sid, i, alpha, beta, inbox_white, inbox_n, ri, R_CONSUMED, pulled_a, pulled_b, side,

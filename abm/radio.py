@@ -176,6 +176,19 @@ def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_va
 
 
 @njit(cache=True)
+def enqueue_broadcast(i, t, value, n, xs, ys, comm_range, comm_r2, drop_p, drop_key, latency, ri, q_step, q_send,
+                      q_sender, q_recv, q_val, q_head, q_len):
+    """The stepped kernel's broadcast: the event ring grown first if n - 1 more events might not fit, then
+    `broadcast`. Returns the ring (five arrays) and its q_head, q_len."""
+    if q_len + n > q_step.shape[0]:
+        q_step, q_send, q_sender, q_recv, q_val = grown_queue(q_step, q_send, q_sender, q_recv, q_val, q_head, q_len, n)
+        q_head = 0
+    q_len = broadcast(i, t, value, n, xs, ys, comm_range, comm_r2, drop_p, drop_key, latency, ri, q_step, q_send,
+                      q_sender, q_recv, q_val, q_head, q_len, q_step.shape[0])
+    return q_step, q_send, q_sender, q_recv, q_val, q_head, q_len
+
+
+@njit(cache=True)
 def grown_queue(q_step, q_send, q_sender, q_recv, q_val, q_head, q_len, need):
     """The event ring with room for `need` more events: the same events in the same order, from slot 0,
     in arrays at least twice as large (the queue starts small: a full swarm's worst case, n (n - 1)

@@ -46,3 +46,17 @@ def _numba_cache_warm():
         for ctrl in (EMPIRICAL, dc.replace(EMPIRICAL, strategy="dmvd")):
             simulate(sc, ctrl, [0], kernel=kernel)
     yield
+
+
+def evaluate_small(root, kind: str, workers: int):
+    """`abm evaluate` of 2 fill ratios x 3 seeds x 30 s into `root` (campaign c) on executor `kind`."""
+    from abm.commands import evaluate as ev
+    from abm.config import SimConfig, StoreConfig
+    from abm.executors import ExecutorConfig
+
+    cfg = ev.EvaluateConfig(n_seeds=3, campaign="c", report=False, progress=False, store=StoreConfig(root=str(root)),
+                            sim=SimConfig(duration_s=30.0, batch_size=4),
+                            executor=ExecutorConfig(kind=kind, workers=workers))
+    cfg.grid.fill_ratios = [0.48, 0.52]
+    ev.evaluate(cfg)
+    return root

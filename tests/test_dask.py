@@ -24,6 +24,7 @@ from abm import bench_scaling, executors, store
 from abm.config import BenchConfig
 from abm.errors import ConfigError
 from abm.executors import ExecutorConfig
+from conftest import evaluate_small
 
 ABM = [sys.executable, "-c", "from abm.cli import main; main()"]
 DASK = str(Path(sys.executable).with_name("dask"))
@@ -287,17 +288,7 @@ def test_local_pool_workers_exit_when_the_command_is_killed(tmp_path):
 
 
 def test_evaluate_inline_and_local_pool_write_the_same_store(tmp_path):
-    from abm.commands import evaluate as ev
-    from abm.config import SimConfig, StoreConfig
-
-    roots = {}
-    for kind in ("inline", "local"):
-        cfg = ev.EvaluateConfig(n_seeds=3, campaign="c", report=False, progress=False,
-                                store=StoreConfig(root=str(tmp_path / kind)), sim=SimConfig(duration_s=30.0, batch_size=4),
-                                executor=ExecutorConfig(kind=kind, workers=2 if kind == "local" else 1))
-        cfg.grid.fill_ratios = [0.48, 0.52]
-        ev.evaluate(cfg)
-        roots[kind] = tmp_path / kind
+    roots = {kind: evaluate_small(tmp_path / kind, kind, 2 if kind == "local" else 1) for kind in ("inline", "local")}
     a, b = _tables(roots["inline"]), _tables(roots["local"])
     assert a["runs"].height == 4 * 2 * 3 and a["runs"]["run_id"].n_unique() == 24
     for t in TABLES:

@@ -9,7 +9,7 @@ from abm import api, bench, store
 from abm.commands import run as run_cmd
 from abm.config import BenchConfig, RecordConfig, StoreConfig
 from abm.errors import ConfigError
-from conftest import make_cfg
+from conftest import evaluate_small, make_cfg
 
 TABLES = ("runs", "robots", "decisions", "series")
 
@@ -51,18 +51,9 @@ def test_evaluate_on_threads_writes_the_inline_store(tmp_path, monkeypatch):
     import numba
 
     from abm import executors
-    from abm.commands import evaluate as ev
-    from abm.config import SimConfig
     from abm.executors import ExecutorConfig
 
-    roots = {}
-    for kind in ("threads", "inline"):
-        cfg = ev.EvaluateConfig(n_seeds=3, campaign="c", report=False, progress=False,
-                                store=StoreConfig(root=str(tmp_path / kind)), sim=SimConfig(duration_s=30.0, batch_size=4),
-                                executor=ExecutorConfig(kind=kind, workers=2 if kind == "threads" else 1))
-        cfg.grid.fill_ratios = [0.48, 0.52]
-        ev.evaluate(cfg)
-        roots[kind] = tmp_path / kind
+    roots = {kind: evaluate_small(tmp_path / kind, kind, 2 if kind == "threads" else 1) for kind in ("threads", "inline")}
     for t in TABLES:
         a, b = (store.scan(roots[k], t, "c").collect() for k in ("threads", "inline"))
         keys = list(store.schemas.ROW_KEYS[t])
