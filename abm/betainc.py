@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from numba import njit
 
 _MAX_ITER = 100_000
@@ -99,3 +101,126 @@ def betainc(a, b, x):
     if x < (a + 1.0) / (a + b + 2.0):
         return bt * _betacf(a, b, x) / a
     return 1.0 - bt * _betacf(b, a, 1.0 - x) / b
+
+
+LANES = 16  # continued fractions evaluated side by side by `betainc_many`
+# `betainc_many`'s lane state: one flat array, field f of lane l at f * LANES + l (constant offsets: the
+# compiler sees that the fields do not overlap and vectorises the lane loop)
+N_FIELDS = 8
+_A, _B, _X, _C, _D, _H, _M, _DONE = (f * LANES for f in range(N_FIELDS))
+
+
+@njit(cache=True)
+def _lane_load(k, a, b, x, out, st, bt, flip, idx, l):
+    """Lane l takes the next value from index k on that needs a continued fraction; the values before it that
+    need none are written to `out` at once (as `betainc` computes them). Returns the next index; idx[l] = -1
+    (an idle lane) when none is left."""
+    n = a.shape[0]
+    while k < n:
+        av = a[k]
+        bv = b[k]
+        if av == 0.0 or bv == 0.0 or x <= 0.0 or x >= 1.0:
+            out[k] = betainc(av, bv, x)
+            k += 1
+            continue
+        log_bt = _log_inv_beta(av, bv) + av * math.log(x) + bv * math.log1p(-x)
+        bt[l] = math.exp(log_bt)
+        flip[l] = not x < (av + 1.0) / (av + bv + 2.0)  # then the fraction of I_(1-x)(b, a), as in betainc
+        la = bv if flip[l] else av
+        lb = av if flip[l] else bv
+        lx = 1.0 - x if flip[l] else x
+        d = 1.0 - (la + lb) * lx / (la + 1.0)
+        if abs(d) < _TINY:
+            d = _TINY
+        d = 1.0 / d
+        st[_A + l] = la
+        st[_B + l] = lb
+        st[_X + l] = lx
+        st[_C + l] = 1.0
+        st[_D + l] = d
+        st[_H + l] = d
+        st[_M + l] = 1.0
+        st[_DONE + l] = 0.0
+        idx[l] = k
+        return k + 1
+    st[_A + l] = 1.0  # idle: finite values, never read
+    st[_B + l] = 1.0
+    st[_X + l] = 0.25
+    st[_C + l] = 1.0
+    st[_D + l] = 1.0
+    st[_H + l] = 1.0
+    st[_M + l] = 1.0
+    st[_DONE + l] = 1.0
+    idx[l] = -1
+    return k
+
+
+@njit(cache=True)
+def betainc_many(a, b, x, out):
+    """out[k] = betainc(a[k], b[k], x) for every k, bit for bit the same values (the same IEEE operations in
+    the same order), faster: LANES continued fractions advance together in a loop without branches, which
+    the compiler turns into vector instructions; a lane whose fraction has converged takes the next value."""
+    st = np.ones(N_FIELDS * LANES)
+    bt = np.zeros(LANES)
+    flip = np.zeros(LANES, np.bool_)
+    idx = np.zeros(LANES, np.int64)
+    k = 0
+    live = 0
+    for l in range(LANES):
+        k = _lane_load(k, a, b, x, out, st, bt, flip, idx, l)
+        live += 1 if idx[l] >= 0 else 0
+    while live > 0:
+        if _lanes_step(st) > LANES - live:  # some lanes converged: their values out, the next ones in
+            for l in range(LANES):
+                if idx[l] >= 0 and st[_DONE + l] != 0.0:
+                    if flip[l]:
+                        out[idx[l]] = 1.0 - bt[l] * st[_H + l] / st[_A + l]
+                    else:
+                        out[idx[l]] = bt[l] * st[_H + l] / st[_A + l]
+                    k = _lane_load(k, a, b, x, out, st, bt, flip, idx, l)
+                    live -= 1 if idx[l] < 0 else 0
+
+
+@njit(cache=True, error_model="numpy")
+def _lanes_step(st):
+    """The next iteration m of `_betacf` in every lane not done; returns how many are done (a lane is done
+    after the iteration that converges, or the last). No division here divides by zero (the _TINY guards, as
+    in `_betacf`), so numpy's error model (no zero-division branch, which would stop the vectorisation)
+    changes no value."""
+    n_done = 0
+    for l in range(LANES):
+        fm = st[_M + l]  # (m is exact in a float: the iterations stop at _MAX_ITER)
+        fm2 = 2.0 * fm
+        a = st[_A + l]
+        b = st[_B + l]
+        x = st[_X + l]
+        qab = a + b
+        qap = a + 1.0
+        qam = a - 1.0
+        c = st[_C + l]
+        d = st[_D + l]
+        h = st[_H + l]
+        aa = fm * (b - fm) * x / ((qam + fm2) * (a + fm2))
+        d = 1.0 + aa * d
+        d = _TINY if abs(d) < _TINY else d
+        c = 1.0 + aa / c
+        c = _TINY if abs(c) < _TINY else c
+        d = 1.0 / d
+        h *= d * c
+        aa = -(a + fm) * (qab + fm) * x / ((a + fm2) * (qap + fm2))
+        d = 1.0 + aa * d
+        d = _TINY if abs(d) < _TINY else d
+        c = 1.0 + aa / c
+        c = _TINY if abs(c) < _TINY else c
+        d = 1.0 / d
+        delta = d * c
+        h *= delta
+        done = st[_DONE + l] != 0.0
+        st[_C + l] = st[_C + l] if done else c
+        st[_D + l] = st[_D + l] if done else d
+        st[_H + l] = st[_H + l] if done else h
+        now = done or abs(delta - 1.0) < _EPS or fm == _MAX_ITER
+        st[_M + l] = fm if done else fm + 1.0
+        st[_DONE + l] = 1.0 if now else 0.0
+        n_done += 1 if now else 0
+    return n_done

@@ -27,12 +27,18 @@ from abm.layout import (
 )
 
 
+@njit(cache=True, _nrt=False, inline="always")
+def tile_of(x, y, tile_m, n_tiles):
+    """The tile under a robot's centre (row-major, clamped to the surface)."""
+    ix = min(max(int(x / tile_m), 0), n_tiles - 1)
+    iy = min(max(int(y / tile_m), 0), n_tiles - 1)
+    return iy * n_tiles + ix
+
+
 @njit(cache=True, _nrt=False)
 def observe(i, x, y, tile_m, n_tiles, white, flip_p, flip_key, ri, alpha, beta, obs, last_colour, sampled):
     """OBS: the colour under the centre (flipped with flip_p) enters the posterior; 1 if the tile is new."""
-    ix = min(max(int(x / tile_m), 0), n_tiles - 1)
-    iy = min(max(int(y / tile_m), 0), n_tiles - 1)
-    tile = iy * n_tiles + ix
+    tile = tile_of(x, y, tile_m, n_tiles)
     colour = np.int64(white[tile])
     if flip_p > 0.0 and rng.uniform01(rng.mix(flip_key[i], uint64(ri[i, R_N_OBS]))) < flip_p:
         colour = 1 - colour

@@ -35,7 +35,8 @@ import numpy as np
 from numba import njit, prange, uint64
 
 from abm import rng
-from abm.betainc import betainc
+from abm.betainc import betainc_many
+from abm.fsm import tile_of
 from abm.controller import BACKWARD, FORWARD, LEFT, RIGHT, SIDE_NONE, STOP, ca_transition, front_below_d, front_clear
 from abm.kernel import (
     CA,
@@ -279,6 +280,44 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
     return k, m
 
 
+@njit(cache=True, inline="always")
+def _sample(i, r, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs, pair_of, pair_a, pair_b, ser_pair,
+            ser_pose, ser_state, ser_dec):
+    """Series sample r of robot i: its state at the start of the sample step; its belief's posterior is noted
+    (see ser_pair). Returns the number of posteriors noted."""
+    ser_pose[r, i, 0] = xs[i]
+    ser_pose[r, i, 1] = ys[i]
+    ser_pose[r, i, 2] = ths[i]
+    if pair_of[i] < 0:
+        pair_a[n_pairs] = pulled_a[i]
+        pair_b[n_pairs] = pulled_b[i]
+        pair_of[i] = n_pairs
+        n_pairs += 1
+    ser_pair[r, i] = pair_of[i]
+    ser_state[r, i] = fsm[i]
+    ser_dec[r, i] = decision[i]
+    return n_pairs
+
+
+@njit(cache=True, inline="always")
+def _first_obs(first_obs, tile, step):
+    if step < first_obs[tile]:
+        first_obs[tile] = step
+
+
+@njit(cache=True)
+def covered_series(first_obs, every, no_obs, ser_cov):
+    """ser_cov[r]: the tiles first observed before sample step r * every (in any robot's order of execution)."""
+    n_rec = ser_cov.shape[0]
+    ser_cov[:] = 0
+    for tile in range(first_obs.shape[0]):
+        r0 = first_obs[tile] // every + 1
+        if first_obs[tile] < no_obs and r0 < n_rec:
+            ser_cov[r0] += 1
+    for r in range(1, n_rec):
+        ser_cov[r] += ser_cov[r - 1]
+
+
 @njit(cache=True)
 def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correct,
                        out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
@@ -413,6 +452,21 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     my_cl = np.zeros(min(n, 8))
     rec = 0
     n_rec = ser_pose.shape[0]
+    # series samples: each robot records its own state as its clock reaches a sample step (no robot waits for
+    # the others), and a tile's first observation step gives the covered counts at the end. Recorded readings
+    # need everyone's pose at the sample step: then every robot waits at the sample step instead (barrier)
+    per_robot = every > 0 and not record_readings
+    barrier = every > 0 and record_readings
+    no_sample = n_steps + 1
+    nxt_s = np.full(n, 0 if per_robot and n_rec > 0 else no_sample, np.int64)  # robot i's next sample step
+    first_obs = np.full(n_tiles * n_tiles if per_robot else 0, no_sample, np.int64)  # a tile's first observation
+    # the beliefs of the samples are computed at the end, side by side (betainc_many), once per PULL state:
+    # sample (r, i) has the posterior pair_a, pair_b [ser_pair[r, i]]; pair_of[i] is robot i's (-1: a new one)
+    ser_pair = np.zeros((n_rec, n), np.int64)
+    pair_a = np.zeros(n_rec * n)
+    pair_b = np.zeros(n_rec * n)
+    pair_of = np.full(n, -1, np.int64)
+    n_pairs = 0
     # large swarms: a cell list of the current positions and a heap of the clocks. Every clock lies within
     # h_len steps of the lowest, so a robot stands at most h_len step lengths from where it stood at any step
     # its neighbours ask about, and robot j strays at most as far while it runs: the robots further than
@@ -474,14 +528,10 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                                         cell_w, n_cells, c_head, c_nxt, slack_m, rcv, pend, tot, own)
             else:
                 absorbed = c_min
-        if every > 0 and rec < n_rec and c_min == rec * every:
+        if barrier and rec < n_rec and c_min == rec * every:
             for i in range(n):  # every robot waits at the sample step: all clocks are c_min
-                ser_pose[rec, i, 0] = xs[i]
-                ser_pose[rec, i, 1] = ys[i]
-                ser_pose[rec, i, 2] = ths[i]
-                ser_belief[rec, i] = betainc(pulled_a[i], pulled_b[i], theta)
-                ser_state[rec, i] = fsm[i]
-                ser_dec[rec, i] = decision[i]
+                n_pairs = _sample(i, rec, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs, pair_of,
+                                  pair_a, pair_b, ser_pair, ser_pose, ser_state, ser_dec)
                 if record_readings:
                     c = cos_th[i]
                     s = sin_th[i]
@@ -499,9 +549,14 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             for i in range(n):
                 if i != j and clock[i] < others_min:
                     others_min = clock[i]
-        limit = min(n_steps, c_min + h_len - 1)  # history and send buckets stay valid
-        if every > 0 and rec < n_rec:
+        limit0 = min(n_steps, c_min + h_len - 1)  # history and send buckets stay valid
+        limit = limit0
+        if barrier and rec < n_rec:
             limit = min(limit, rec * every)
+        if per_robot:
+            if nxt_s[j] < c_min:
+                raise RuntimeError("a robot ran past its series sample (scheduler invariant)")
+            limit = min(limit, nxt_s[j])  # (robot j records its sample at nxt_s[j] before it goes on)
 
         # the robots that may matter to robot j while it runs: all others, or those the cell list finds near it
         if use_cells:
@@ -516,6 +571,12 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
         alone_until = -1
         while True:
             t = clock[j]
+            if t == nxt_s[j]:
+                r = t // every
+                n_pairs = _sample(j, r, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs, pair_of,
+                                  pair_a, pair_b, ser_pair, ser_pose, ser_state, ser_dec)
+                nxt_s[j] = t + every if r + 1 < n_rec else no_sample
+                limit = min(limit0, nxt_s[j])
             if t >= limit:
                 break
             st = fsm[j]
@@ -538,6 +599,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     pause_ctr[j] = 0
                     covered += observe(j, xs[j], ys[j], tile_m, n_tiles, white, flip_p, flip_key, ri, alpha, beta,
                                        obs, last_colour, sampled)
+                    if per_robot:  # (the OBS step of the cycle)
+                        _first_obs(first_obs, tile_of(xs[j], ys[j], tile_m, n_tiles), t + n_cyc - 2)
                     value = SH.message_value(sid, decision[j], last_colour[j], feedback)
                     if value != SH.NO_MESSAGE:
                         bucket_send((t + n_cyc - 1) & hmask, j, value, ri, b_cnt, b_sender, b_seq, b_val)
@@ -784,6 +847,11 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     if k > 0:
                         for q in range(m_cl):
                             i = members[q]
+                            if nxt_s[i] == t:  # (at clock t: then its next sample lies beyond t + k, as robot j's)
+                                r = t // every
+                                n_pairs = _sample(i, r, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs,
+                                                  pair_of, pair_a, pair_b, ser_pair, ser_pose, ser_state, ser_dec)
+                                nxt_s[i] = t + every if r + 1 < n_rec else no_sample
                             fill_still(hxf, hyf, i, t, k, hmask, xs[i], ys[i])
                             if fsm[i] == RW:
                                 fwd[i] -= k
@@ -924,6 +992,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             elif st == OBS:
                 covered += observe(j, xs[j], ys[j], tile_m, n_tiles, white, flip_p, flip_key, ri, alpha, beta, obs,
                                    last_colour, sampled)
+                if per_robot:
+                    _first_obs(first_obs, tile_of(xs[j], ys[j], tile_m, n_tiles), t)
                 fsm[j] = SEND
             elif st == SEND:
                 value = SH.message_value(sid, decision[j], last_colour[j], feedback)
@@ -939,6 +1009,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 inbox_at_pull(j, t, inbox_white, inbox_n, pend, tot, own)
                 fsm[j] = SH.pull(sid, j, alpha, beta, inbox_white, inbox_n, ri, R_CONSUMED, pulled_a, pulled_b, side,
                                  decision, obs_start, theta, p_c)
+                pair_of[j] = -1
             else:  # CHECK
                 check(j, t, h, obs, obs_start, side, decision, ri, dec_step, dec_val, dec_cap)
                 fsm[j] = RW
@@ -991,6 +1062,20 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             HEAP.sink(j, n, clock, heap, hpos)
             CL.move(j, xs[j], ys[j], cell_w, n_cells, c_head, c_nxt, c_prv, c_of)
 
+    if per_robot:
+        for i in range(n):  # the samples at the last step (every clock is n_steps)
+            while nxt_s[i] <= clock[i]:
+                r = nxt_s[i] // every
+                n_pairs = _sample(i, r, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs, pair_of,
+                                  pair_a, pair_b, ser_pair, ser_pose, ser_state, ser_dec)
+                nxt_s[i] = nxt_s[i] + every if r + 1 < n_rec else no_sample
+        covered_series(first_obs, every, no_sample, ser_cov)
+    if every > 0:
+        beliefs = np.empty(n_pairs)
+        betainc_many(pair_a[:n_pairs], pair_b[:n_pairs], theta, beliefs)
+        for r in range(n_rec):
+            for i in range(n):
+                ser_belief[r, i] = beliefs[ser_pair[r, i]]
     deliveries_from_totals(n, ri, tot, own)
     write_outputs(ri, decision, xs, ys, ths, pulled_a, pulled_b, alpha, beta, theta, out_ri, out_rf)
     msg_count[0] = 0

@@ -48,3 +48,25 @@ def test_degenerate_priors():
     assert np.isnan(scipy_betainc(0.0, 0.0, 0.5))
     p = betainc(0.0, 0.0, 0.5)
     assert not (p > 0.5 or 1 - p > 0.5)
+
+
+def _bits(v):
+    return np.asarray(v, dtype=np.float64).view(np.int64)
+
+
+@pytest.mark.parametrize("n", [0, 1, 15, 16, 17, 1000])
+@pytest.mark.parametrize("x", [0.52, 0.1, 0.9, 0.0, 1.0])
+def test_betainc_many_is_betainc_bit_for_bit(n, x):
+    """The lanes of `betainc_many` (vectorised, a lane refilled as it converges) give exactly `betainc`'s
+    doubles: the series' beliefs are stored and compared bit for bit."""
+    from abm.betainc import betainc_many
+    rng = np.random.default_rng(n)
+    a = np.concatenate([rng.integers(1, 8000, n).astype(float) + 0.5, rng.uniform(1e-3, 5e4, n)])
+    b = np.concatenate([rng.integers(1, 8000, n).astype(float) + 0.5, rng.uniform(1e-3, 5e4, n)])
+    a[::7] = 0.0  # the degenerate limits (no continued fraction) interleaved with the rest
+    b[::11] = 0.0
+    a[::13] = 0.001
+    out = np.full(a.shape, np.nan)
+    betainc_many(a, b, x, out)
+    want = np.array([betainc(p, q, x) for p, q in zip(a, b)])
+    np.testing.assert_array_equal(_bits(out), _bits(want))

@@ -67,6 +67,27 @@ def test_event_mode_equals_stepped(name, ctrl, groups):
     _assert_same(a, a_log)
 
 
+@pytest.mark.parametrize("every", [1, 3, 7])
+@pytest.mark.parametrize("groups", [{}, {"robot": {"n": 20}}], ids=["4 robots", "20 robots in 1 m"])
+def test_series_samples_per_robot_equal_stepped(every, groups):
+    """kernel=events takes each robot's series sample as its own clock reaches the sample step (no robot
+    waits for the others) and counts covered tiles from their first observations; with readings every robot
+    waits at the sample step. Sampling every step (a robot pressed into a cluster is sampled as the cluster
+    skips ahead), every 3 steps (a sample at the last step: 7500 = 3 x 2500) and every 7 (none there)."""
+    sc = Scenario.from_config(make_cfg(duration_s=60.0, **groups))
+    seeds = [0, 1, 2]
+    a = simulate(sc, OPT_U_PLUS, seeds, kernel="stepped", series_every_steps=every)
+    b = simulate(sc, OPT_U_PLUS, seeds, kernel="events", series_every_steps=every)
+    _assert_same(a, b)
+    assert b.series_covered[:, -1].tolist() == b.tiles_covered.tolist() or sc.n_steps % every != 0
+    assert (np.diff(b.series_covered, axis=1) >= 0).all() and b.series_covered[:, -1].min() > 0
+    if every == 7:
+        a = simulate(sc, OPT_U_PLUS, seeds, kernel="stepped", series_every_steps=every, record_readings=True)
+        b = simulate(sc, OPT_U_PLUS, seeds, kernel="events", series_every_steps=every, record_readings=True)
+        _assert_same(a, b)
+        np.testing.assert_array_equal(a.series_readings, b.series_readings)
+
+
 def test_event_mode_skips_steps():
     sc = Scenario.from_config(make_cfg(duration_s=900.0))
     b = simulate(sc, EMPIRICAL, list(range(4)), kernel="events")
