@@ -323,10 +323,11 @@ def _arrow(table: str, df: pl.DataFrame | pa.Table, meta: dict[bytes, bytes]) ->
 
 # Parquet encodings of a table's parts, where they differ from the default (every column dictionary-
 # encoded and zstd-compressed); the values read back the same either way. The series' numbers hardly
-# repeat within a page, so only its run ids get a dictionary, and zstd shrinks its positions x, y by 3 %
-# only: a quarter less write time per part (and 4 % smaller parts) than the default.
+# repeat within a page, so only its run ids get a dictionary, and zstd shrinks its floats by a few % only:
+# a 64-run part of the paper's 1-s series (922k rows) takes 80 ms to write with x, y, theta, belief
+# uncompressed against 120 ms with only x, y uncompressed, for 10 % more bytes (29.9 MB against 27.1 MB).
 DICTIONARY_ONLY = {"series": ("run_id",)}
-UNCOMPRESSED = {"series": ("x", "y")}
+UNCOMPRESSED = {"series": ("x", "y", "theta_rad", "belief")}
 
 
 def _write_options(arrow: pa.Table) -> dict:

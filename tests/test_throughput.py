@@ -30,7 +30,8 @@ def test_run_stores_exactly_the_tables_of_its_batches(tmp_path):
         assert got.equals(ref.select(got.columns)), t
     part = store.visible_parts(cfg.store.root, "series", "default")[0].path
     cols = {c.path_in_schema: c for c in (pq.ParquetFile(part).metadata.row_group(0).column(i) for i in range(10))}
-    assert cols["x"].compression == "UNCOMPRESSED" and cols["belief"].compression == "ZSTD"
+    assert cols["x"].compression == "UNCOMPRESSED" and cols["belief"].compression == "UNCOMPRESSED"
+    assert cols["state"].compression == "ZSTD" and cols["tiles_covered"].compression == "ZSTD"
 
 
 def test_bench_throughput_sections():
