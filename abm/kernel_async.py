@@ -16,7 +16,10 @@ through three channels, and each is made exact:
   so every message it may consume has been sent. Sends are kept per step and reach the robots in
   range at send time (their pose histories) once every robot is past that step (abm.radio); a
   message not yet due at its receiver's clock waits in that robot's ring of pending deliveries.
-- Series samples: every robot stops at the sample step; the sample is taken when all are there.
+- Series samples: a robot records its own state as its clock reaches a sample step (its run stops
+  there only to record it); covered tiles come from each tile's first observation step, the beliefs
+  from `betainc_many` at the end. Recorded readings need everyone's pose: then every robot waits at
+  the sample step and the sample is taken when all are there.
 
 The scheduler always resumes the robot with the lowest clock (lowest index on ties), which can
 always execute its next step, so the run makes progress. Large swarms (dims[D_CELL_MIN] robots on)
