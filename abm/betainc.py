@@ -19,38 +19,47 @@ _EPS = 1e-16
 _TINY = 1e-300
 
 
-@njit(cache=True)
-def _betacf(a, b, x):
+@njit(cache=True, inline="always")
+def _cf_start(a, b, x):
+    """d (and h) before the first iteration of the continued fraction (modified Lentz)."""
+    d = 1.0 - (a + b) * x / (a + 1.0)
+    d = _TINY if abs(d) < _TINY else d
+    return 1.0 / d
+
+
+@njit(cache=True, inline="always")
+def _cf_iteration(fm, a, b, x, c, d, h):
+    """Iteration m of the continued fraction (fm = m as a float: exact, m <= _MAX_ITER); returns the new
+    c, d, h and the last factor delta (converged when |delta - 1| < _EPS)."""
     qab = a + b
     qap = a + 1.0
     qam = a - 1.0
-    c = 1.0
-    d = 1.0 - qab * x / qap
-    if abs(d) < _TINY:
-        d = _TINY
+    fm2 = 2.0 * fm
+    aa = fm * (b - fm) * x / ((qam + fm2) * (a + fm2))
+    d = 1.0 + aa * d
+    d = _TINY if abs(d) < _TINY else d
+    c = 1.0 + aa / c
+    c = _TINY if abs(c) < _TINY else c
     d = 1.0 / d
+    h *= d * c
+    aa = -(a + fm) * (qab + fm) * x / ((a + fm2) * (qap + fm2))
+    d = 1.0 + aa * d
+    d = _TINY if abs(d) < _TINY else d
+    c = 1.0 + aa / c
+    c = _TINY if abs(c) < _TINY else c
+    d = 1.0 / d
+    delta = d * c
+    h *= delta
+    return c, d, h, delta
+
+
+@njit(cache=True)
+def _betacf(a, b, x):
+    c = 1.0
+    d = _cf_start(a, b, x)
     h = d
     for m in range(1, _MAX_ITER + 1):
-        m2 = 2 * m
-        aa = m * (b - m) * x / ((qam + m2) * (a + m2))
-        d = 1.0 + aa * d
-        if abs(d) < _TINY:
-            d = _TINY
-        c = 1.0 + aa / c
-        if abs(c) < _TINY:
-            c = _TINY
-        d = 1.0 / d
-        h *= d * c
-        aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
-        d = 1.0 + aa * d
-        if abs(d) < _TINY:
-            d = _TINY
-        c = 1.0 + aa / c
-        if abs(c) < _TINY:
-            c = _TINY
-        d = 1.0 / d
-        delta = d * c
-        h *= delta
+        c, d, h, delta = _cf_iteration(float(m), a, b, x, c, d, h)
         if abs(delta - 1.0) < _EPS:
             break
     return h
@@ -86,21 +95,38 @@ def _log_inv_beta(a, b):
 @njit(cache=True)
 def betainc(a, b, x):
     """I_x(a, b) for a, b >= 0 and 0 <= x <= 1, with the degenerate limits described above."""
+    if a == 0.0 or b == 0.0 or x <= 0.0 or x >= 1.0:
+        return _limit(a, b, x)
+    bt, flip, fa, fb, fx = _setup(a, b, x)
+    return _finish(bt, _betacf(fa, fb, fx), fa, flip)
+
+
+@njit(cache=True, inline="always")
+def _limit(a, b, x):
+    """betainc where a or b is 0 or x is 0 or 1 (no continued fraction)."""
     if a == 0.0 and b == 0.0:
         return 0.5
     if b == 0.0:
         return 0.0 if x < 1.0 else 1.0
     if a == 0.0:
         return 1.0 if x > 0.0 else 0.0
-    if x <= 0.0:
-        return 0.0
-    if x >= 1.0:
-        return 1.0
-    log_bt = _log_inv_beta(a, b) + a * math.log(x) + b * math.log1p(-x)
-    bt = math.exp(log_bt)
+    return 0.0 if x <= 0.0 else 1.0
+
+
+@njit(cache=True, inline="always")
+def _setup(a, b, x):
+    """The prefactor x^a (1 - x)^b / B(a, b), and the side the continued fraction converges on: flip means
+    I_x(a, b) = 1 - I_(1-x)(b, a). Returns (prefactor, flip, the fraction's a, b, x)."""
+    bt = math.exp(_log_inv_beta(a, b) + a * math.log(x) + b * math.log1p(-x))
     if x < (a + 1.0) / (a + b + 2.0):
-        return bt * _betacf(a, b, x) / a
-    return 1.0 - bt * _betacf(b, a, 1.0 - x) / b
+        return bt, False, a, b, x
+    return bt, True, b, a, 1.0 - x
+
+
+@njit(cache=True, inline="always")
+def _finish(bt, h, fa, flip):
+    """I_x(a, b) from the prefactor, the fraction h and the fraction's a (`_setup`)."""
+    return 1.0 - bt * h / fa if flip else bt * h / fa
 
 
 LANES = 16  # continued fractions evaluated side by side by `betainc_many`
@@ -120,19 +146,11 @@ def _lane_load(k, a, b, x, out, st, bt, flip, idx, l):
         av = a[k]
         bv = b[k]
         if av == 0.0 or bv == 0.0 or x <= 0.0 or x >= 1.0:
-            out[k] = betainc(av, bv, x)
+            out[k] = _limit(av, bv, x)
             k += 1
             continue
-        log_bt = _log_inv_beta(av, bv) + av * math.log(x) + bv * math.log1p(-x)
-        bt[l] = math.exp(log_bt)
-        flip[l] = not x < (av + 1.0) / (av + bv + 2.0)  # then the fraction of I_(1-x)(b, a), as in betainc
-        la = bv if flip[l] else av
-        lb = av if flip[l] else bv
-        lx = 1.0 - x if flip[l] else x
-        d = 1.0 - (la + lb) * lx / (la + 1.0)
-        if abs(d) < _TINY:
-            d = _TINY
-        d = 1.0 / d
+        bt[l], flip[l], la, lb, lx = _setup(av, bv, x)
+        d = _cf_start(la, lb, lx)
         st[_A + l] = la
         st[_B + l] = lb
         st[_X + l] = lx
@@ -173,10 +191,7 @@ def betainc_many(a, b, x, out):
         if _lanes_step(st) > LANES - live:  # some lanes converged: their values out, the next ones in
             for l in range(LANES):
                 if idx[l] >= 0 and st[_DONE + l] != 0.0:
-                    if flip[l]:
-                        out[idx[l]] = 1.0 - bt[l] * st[_H + l] / st[_A + l]
-                    else:
-                        out[idx[l]] = bt[l] * st[_H + l] / st[_A + l]
+                    out[idx[l]] = _finish(bt[l], st[_H + l], st[_A + l], flip[l])
                     k = _lane_load(k, a, b, x, out, st, bt, flip, idx, l)
                     live -= 1 if idx[l] < 0 else 0
 
@@ -189,32 +204,8 @@ def _lanes_step(st):
     changes no value."""
     n_done = 0
     for l in range(LANES):
-        fm = st[_M + l]  # (m is exact in a float: the iterations stop at _MAX_ITER)
-        fm2 = 2.0 * fm
-        a = st[_A + l]
-        b = st[_B + l]
-        x = st[_X + l]
-        qab = a + b
-        qap = a + 1.0
-        qam = a - 1.0
-        c = st[_C + l]
-        d = st[_D + l]
-        h = st[_H + l]
-        aa = fm * (b - fm) * x / ((qam + fm2) * (a + fm2))
-        d = 1.0 + aa * d
-        d = _TINY if abs(d) < _TINY else d
-        c = 1.0 + aa / c
-        c = _TINY if abs(c) < _TINY else c
-        d = 1.0 / d
-        h *= d * c
-        aa = -(a + fm) * (qab + fm) * x / ((a + fm2) * (qap + fm2))
-        d = 1.0 + aa * d
-        d = _TINY if abs(d) < _TINY else d
-        c = 1.0 + aa / c
-        c = _TINY if abs(c) < _TINY else c
-        d = 1.0 / d
-        delta = d * c
-        h *= delta
+        fm = st[_M + l]
+        c, d, h, delta = _cf_iteration(fm, st[_A + l], st[_B + l], st[_X + l], st[_C + l], st[_D + l], st[_H + l])
         done = st[_DONE + l] != 0.0
         st[_C + l] = st[_C + l] if done else c
         st[_D + l] = st[_D + l] if done else d
