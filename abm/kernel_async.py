@@ -303,6 +303,18 @@ def _sample(i, r, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs, pair_
 
 
 @njit(cache=True, inline="always")
+def _sample_due(i, every, n_rec, no_sample, nxt_s, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs, pair_of,
+                pair_a, pair_b, ser_pair, ser_pose, ser_state, ser_dec):
+    """Robot i's sample at its next sample step nxt_s[i] (where its clock stands), then the step after it
+    (no_sample once the series is full). Returns the number of posteriors noted."""
+    r = nxt_s[i] // every
+    n_pairs = _sample(i, r, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs, pair_of, pair_a, pair_b,
+                      ser_pair, ser_pose, ser_state, ser_dec)
+    nxt_s[i] = nxt_s[i] + every if r + 1 < n_rec else no_sample
+    return n_pairs
+
+
+@njit(cache=True, inline="always")
 def _first_obs(first_obs, tile, step):
     if step < first_obs[tile]:
         first_obs[tile] = step
@@ -575,10 +587,9 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
         while True:
             t = clock[j]
             if t == nxt_s[j]:
-                r = t // every
-                n_pairs = _sample(j, r, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs, pair_of,
-                                  pair_a, pair_b, ser_pair, ser_pose, ser_state, ser_dec)
-                nxt_s[j] = t + every if r + 1 < n_rec else no_sample
+                n_pairs = _sample_due(j, every, n_rec, no_sample, nxt_s, xs, ys, ths, fsm, decision, pulled_a,
+                                      pulled_b, n_pairs, pair_of, pair_a, pair_b, ser_pair, ser_pose, ser_state,
+                                      ser_dec)
                 limit = min(limit0, nxt_s[j])
             if t >= limit:
                 break
@@ -851,10 +862,9 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                         for q in range(m_cl):
                             i = members[q]
                             if nxt_s[i] == t:  # (at clock t: then its next sample lies beyond t + k, as robot j's)
-                                r = t // every
-                                n_pairs = _sample(i, r, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs,
-                                                  pair_of, pair_a, pair_b, ser_pair, ser_pose, ser_state, ser_dec)
-                                nxt_s[i] = t + every if r + 1 < n_rec else no_sample
+                                n_pairs = _sample_due(i, every, n_rec, no_sample, nxt_s, xs, ys, ths, fsm, decision,
+                                                      pulled_a, pulled_b, n_pairs, pair_of, pair_a, pair_b, ser_pair,
+                                                      ser_pose, ser_state, ser_dec)
                             fill_still(hxf, hyf, i, t, k, hmask, xs[i], ys[i])
                             if fsm[i] == RW:
                                 fwd[i] -= k
@@ -1068,10 +1078,9 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     if per_robot:
         for i in range(n):  # the samples at the last step (every clock is n_steps)
             while nxt_s[i] <= clock[i]:
-                r = nxt_s[i] // every
-                n_pairs = _sample(i, r, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs, pair_of,
-                                  pair_a, pair_b, ser_pair, ser_pose, ser_state, ser_dec)
-                nxt_s[i] = nxt_s[i] + every if r + 1 < n_rec else no_sample
+                n_pairs = _sample_due(i, every, n_rec, no_sample, nxt_s, xs, ys, ths, fsm, decision, pulled_a,
+                                      pulled_b, n_pairs, pair_of, pair_a, pair_b, ser_pair, ser_pose, ser_state,
+                                      ser_dec)
         covered_series(first_obs, every, no_sample, ser_cov)
     if every > 0:
         beliefs = np.empty(n_pairs)
