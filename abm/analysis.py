@@ -25,7 +25,7 @@ import polars as pl
 from abm.atomic import atomic_path
 
 from abm import fitness as _fitness
-from abm import patterns, store
+from abm import patterns, series_curves, store
 from abm.config import DT_S, ArenaConfig, FitnessConfig
 
 CELL = ["group", "pattern", "pattern_params", "fill_ratio"]
@@ -358,26 +358,6 @@ def nearest_fill_ratio(root, campaign: str, fill_ratio: float, run_ids=None) -> 
     return float(arr[np.argmin(np.abs(arr - fill_ratio))])
 
 
-def _segments(keys: list[np.ndarray]) -> np.ndarray:
-    """Start indices of runs of equal keys in rows already sorted by those keys."""
-    n = len(keys[0])
-    change = np.zeros(n, bool)
-    if n:
-        change[0] = True
-    for k in keys:
-        change[1:] |= k[1:] != k[:-1]
-    return np.flatnonzero(change)
-
-
-def _segment_mean_sd(x: np.ndarray, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    counts = np.diff(np.append(starts, len(x)))
-    mean = np.add.reduceat(x, starts) / counts
-    dev2 = np.add.reduceat((x - np.repeat(mean, counts)) ** 2, starts)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        sd = np.where(counts > 1, np.sqrt(dev2 / (counts - 1)), np.nan)
-    return counts, mean, sd
-
-
 def belief_coverage(
     root, campaign: str, fill_ratio: float, *, n_tiles: int | None = None, run_ids=None, surface: str | None = None
 ) -> pl.DataFrame:
@@ -409,44 +389,16 @@ def belief_coverage(
         )
         if series.height == 0:
             continue
-        run, t, _, belief, tiles = _sorted_series(series)
+        t, n, b_mean, b_sd, c_mean, c_sd = series_curves.curves(
+            series["run"].to_numpy(), series["t_s"].to_numpy(), series["robot"].to_numpy(),
+            series["belief"].to_numpy(), series["tiles_covered"].to_numpy(), n_tiles)
         del series
-        # swarm average per (run, time), in robot order
-        starts = _segments([run, t])
-        _, swarm, _ = _segment_mean_sd(belief.astype(float), starts)
-        covered = np.maximum.reduceat(tiles, starts).astype(float) / n_tiles
-        run1, t1 = run[starts], t[starts]
-        order = np.lexsort((run1, t1))  # by time, then run
-        t2 = t1[order]
-        starts2 = _segments([t2])
-        n, b_mean, b_sd = _segment_mean_sd(swarm[order], starts2)
-        _, c_mean, c_sd = _segment_mean_sd(covered[order], starts2)
-        parts.append(pl.DataFrame({"group": [group] * len(starts2), "t_s": t2[starts2], "n_runs": n,
+        parts.append(pl.DataFrame({"group": [group] * len(t), "t_s": t, "n_runs": n,
                                    "belief_mean": b_mean, "belief_sd": b_sd, "coverage_mean": c_mean,
                                    "coverage_sd": c_sd}, schema=out_schema))
     if not parts:
         return pl.DataFrame(schema=out_schema)
     return sort_cells_by_time(pl.concat(parts))
-
-
-def _sorted_series(series: pl.DataFrame) -> tuple[np.ndarray, ...]:
-    """(run, t_s, robot, belief, tiles_covered) of `series` rows sorted by (run, t_s, robot), one row per
-    key (rows repeated by a rerun after a kill are identical: one is kept). A writer stores each run's rows
-    in (t_s, robot) order in one part, so a stable sort by run alone usually gives the order: checked,
-    and the general unique-and-sort only where it does not."""
-    run = series["run"].to_numpy()
-    order = np.argsort(run, kind="stable")
-    run_s, t_s, robot_s = run[order].astype(np.int64), series["t_s"].to_numpy()[order], series["robot"].to_numpy()[order]
-    if len(run_s) > 1:
-        dr, dt, dk = np.diff(run_s), np.diff(t_s), np.diff(robot_s)
-        ok = bool(((dr > 0) | ((dr == 0) & ((dt > 0) | ((dt == 0) & (dk > 0))))).all())
-    else:
-        ok = True
-    if ok:
-        return run_s, t_s, robot_s, series["belief"].to_numpy()[order], series["tiles_covered"].to_numpy()[order]
-    df = series.unique(subset=["run", "t_s", "robot"], keep="first").sort(["run", "t_s", "robot"])
-    return (df["run"].to_numpy().astype(np.int64), df["t_s"].to_numpy(), df["robot"].to_numpy(),
-            df["belief"].to_numpy(), df["tiles_covered"].to_numpy())
 
 
 def sort_cells_by_time(df: pl.DataFrame) -> pl.DataFrame:
