@@ -250,7 +250,7 @@ def _outputs(nb, kind):
 def test_notebook_shows_the_study(campaign, monkeypatch):
     tmp, _ = campaign
     nb = _execute(tmp / "store", "difficulty", monkeypatch)
-    assert f"campaign difficulty" in nb.cells[1].outputs[0]["text"]
+    assert "campaign difficulty" in nb.cells[1].outputs[0]["text"]
     tables = [o["data"]["text/markdown"] for o in _outputs(nb, "text/markdown")]
     assert any("| blocks:side=8 | 0.60 |" in t for t in tables)
     assert any("Spearman rho" in t for t in tables)
