@@ -104,7 +104,7 @@ def bench_startup(repeat: int = 3) -> float:
     return min(times)
 
 
-_ABM = "import sys; from abm.cli import main; sys.argv[0] = 'abm'; sys.exit(main())"  # the console script
+_ABM = "import sys; from abm.cli import console; sys.argv[0] = 'abm'; console()"  # the console script
 
 
 def bench_command_overhead(duration_s: float, n_runs: int, repeat: int = 1) -> dict:

@@ -55,23 +55,62 @@ def check_group_choices(args: list[str]) -> str | None:
     return None
 
 
-def check_composes(verb: str, args: list[str]) -> str | None:
-    """Compose the config once (single runs only) so a bad override or a type error gets one line."""
+# Verbs whose Hydra job does nothing but configure logging and call the task (conf/<verb>.yaml: run dir
+# ".", no output subdir, no chdir, and the task reads no HydraConfig): a plain single run of one of them is
+# composed once, here, and its task called directly, instead of Hydra composing the same config twice
+# more (0.25-0.35 s of every command, measured 2026-12-16). Sweeps (-m), flags and hydra.* overrides go
+# through Hydra.
+DIRECT_VERBS = ("run", "evaluate", "bench", "replay", "store")
+
+
+def compose(verb: str, args: list[str], with_hydra: bool = False):
+    """(config, None) for a single run's overrides, (None, one-line error) if they do not compose, (None, None)
+    for a multirun or a command line with flags (Hydra composes those itself). with_hydra: keep the `hydra`
+    node (its job_logging)."""
     if any(a in ("-m", "--multirun") or a.startswith("-") for a in args):
-        return None
+        return None, None
     overrides = [a for a in args if not a.lstrip("+~").startswith("hydra")]
-    from hydra import compose, initialize_config_dir
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
     from omegaconf import OmegaConf
 
     try:
         with initialize_config_dir(config_dir=str(conf_dir()), version_base=None):
-            OmegaConf.to_object(compose(config_name=CONFIG_NAMES.get(verb, verb), overrides=overrides))
+            cfg = hydra_compose(config_name=CONFIG_NAMES.get(verb, verb), overrides=overrides,
+                                return_hydra_config=with_hydra)
+            OmegaConf.to_object(task_config(cfg) if with_hydra else cfg)
     except Exception as exc:  # Hydra/OmegaConf report several lines; keep the first, which names the key
         text = str(exc) if exc.__cause__ is None else f"{exc}\n{exc.__cause__}"
         lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
         keep = [ln for ln in lines if not ln.startswith(("object_type", "reference_type", "Set the environment"))]
-        return "; ".join(keep[:3]) or type(exc).__name__
-    return None
+        return None, "; ".join(keep[:3]) or type(exc).__name__
+    return cfg, None
+
+
+def task_config(cfg):
+    """A copy of a composed config without its `hydra` node, as Hydra hands it to the task."""
+    from omegaconf import open_dict, read_write
+
+    task = cfg.copy()
+    with read_write(task), open_dict(task):
+        del task["hydra"]
+    return task
+
+
+def check_composes(verb: str, args: list[str]) -> str | None:
+    """Compose the config once (single runs only) so a bad override or a type error gets one line."""
+    return compose(verb, args)[1]
+
+
+def run_direct(module, cfg) -> None:
+    """What Hydra's run of a DIRECT_VERBS task does that shows: the job's logging config, then the task on
+    the config without its `hydra` node."""
+    import logging.config
+
+    from omegaconf import OmegaConf
+
+    logging.config.dictConfig(OmegaConf.to_container(cfg.hydra.job_logging, resolve=True))
+    module.main.__wrapped__(task_config(cfg))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -95,11 +134,16 @@ def main(argv: list[str] | None = None) -> None:
         print(f"abm {verb}: error: {err}", file=sys.stderr)
         sys.exit(2)
     module = importlib.import_module(VERBS[verb])  # registers its schemas
-    err = check_composes(verb, argv[2:])
+    args = argv[2:]
+    direct = verb in DIRECT_VERBS and not any(a.lstrip("+~").startswith("hydra") for a in args)
+    cfg, err = compose(verb, args, with_hydra=direct)
     if err:
         print(f"abm {verb}: error: {err}", file=sys.stderr)
         sys.exit(2)
-    sys.argv = [f"abm {verb}"] + argv[2:]
+    if direct and cfg is not None:
+        run_direct(module, cfg)
+        return
+    sys.argv = [f"abm {verb}"] + args
     module.main()
 
 

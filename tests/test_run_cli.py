@@ -47,3 +47,39 @@ def test_multirun_sweep_lands_in_one_store(tmp_path):
     assert cells["len"].to_list() == [2, 2, 2, 2]
     assert set(runs["group"]) == {"u-/empirical", "u-/optimized_u_minus"}
     assert runs["run_id"].n_unique() == 8
+
+
+def test_direct_path_equals_hydra_path(tmp_path, monkeypatch):
+    """A plain `abm run` is composed once and its task called directly (cli.DIRECT_VERBS); a hydra.*
+    override sends the same command through Hydra's runner: the same tables, the same output, and
+    Hydra's job logging (INFO to stdout) in both."""
+    import logging
+
+    import abm.commands.run  # noqa: F401 - registers the schemas, as cli.main does
+    from abm import cli
+
+    assert cli.compose("run", ["-m", "seed=1,2"]) == (None, None)
+    cfg, err = cli.compose("run", ["n_seeds=2"], with_hydra=True)
+    assert err is None and "hydra" in cfg and "hydra" not in cli.task_config(cfg) and "hydra" in cfg
+    assert cli.compose("run", ["n_seeds=x"])[1].startswith("Error merging override n_seeds=x")
+    args = ["n_seeds=2", "seed=3", "sim.duration_s=30", "progress=false", "campaign=direct"]
+    direct = _abm("run", f"store.root={tmp_path / 'a'}", *args, cwd=tmp_path)
+    hydra = _abm("run", f"store.root={tmp_path / 'b'}", *args, "hydra.job.chdir=false", cwd=tmp_path)
+    assert direct.returncode == hydra.returncode == 0, direct.stderr + hydra.stderr
+    cols = ["run_id", "seed", "fitness", "n_decisions"]
+    a = store.scan(tmp_path / "a", "runs").collect().select(cols).sort("run_id")
+    b = store.scan(tmp_path / "b", "runs").collect().select(cols).sort("run_id")
+    assert a.height == 2 and a.equals(b)
+
+    def shape(text):  # the printed lines, without the speed and the store path
+        return [ln.rsplit("|", 1)[0] if "runs/s" in ln else ln.split(":")[0] for ln in text.splitlines() if ln.strip()]
+
+    assert shape(direct.stdout) == shape(hydra.stdout)
+    # in-process: the direct path configures the root logger as Hydra's job_logging=stdout does
+    monkeypatch.setattr(logging.getLogger(), "handlers", [])
+    seen = {}
+    module = type("M", (), {"main": type("F", (), {"__wrapped__": staticmethod(
+        lambda task: seen.update(level=logging.getLogger().level, task=task))})})
+    cli.run_direct(module, cfg)
+    assert seen["level"] == logging.INFO and "hydra" not in seen["task"]
+    assert [h.stream for h in logging.getLogger().handlers] == [sys.stdout]
