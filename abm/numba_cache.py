@@ -14,7 +14,8 @@ import os
 from pathlib import Path
 
 KERNEL_MODULES = ("layout.py", "rng.py", "betainc.py", "sensing.py", "controller.py", "strategies/hooks.py", "fsm.py",
-                  "motion.py", "skip.py", "cells.py", "schedule.py", "radio.py", "kernel.py", "kernel_async.py")
+                  "motion.py", "skip.py", "cells.py", "schedule.py", "radio.py", "kernel.py", "kernel_async.py",
+                  "series_curves.py")
 
 
 def source_hash(package_dir: Path) -> str:
