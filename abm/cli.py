@@ -155,14 +155,22 @@ def console() -> None:
     one; with numba's kernels, matplotlib and scipy loaded that last part alone takes 0.35-0.5 s of
     every command (measured 2026-12-16: `abm evaluate` of the paper grid 31.1 s -> 30.6 s). Here the
     first two run as they would, stdout and stderr are flushed, and the process exits with status 0.
-    An error still leaves through the normal path (its exit status and traceback unchanged)."""
-    main()
+    An error still leaves through the normal path (its exit status and traceback unchanged), except a
+    reader of stdout that went away (`abm run ... | head -1`): one line on stderr and exit status 141, as a
+    SIGPIPE would give, instead of a traceback (what was handed to the store's writer is written whole)."""
+    try:
+        main()
+        sys.stdout.flush()
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing more reaches the pipe
+        print("abm: stdout was closed by its reader (broken pipe): stopped", file=sys.stderr, flush=True)
+        sys.exit(141)
     threading._shutdown()  # what interpreter shutdown does first: non-daemon threads finish
     atexit._run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
-        except (OSError, ValueError):  # a closed pipe: nothing more to say
+        except (OSError, ValueError):
             pass
     os._exit(0)
 

@@ -83,3 +83,15 @@ def test_direct_path_equals_hydra_path(tmp_path, monkeypatch):
     cli.run_direct(module, cfg)
     assert seen["level"] == logging.INFO and "hydra" not in seen["task"]
     assert [h.stream for h in logging.getLogger().handlers] == [sys.stdout]
+
+
+def test_closed_stdout_gives_one_line_and_status_141(tmp_path):
+    """`abm run ... | head -0`: the reader is gone before the summary is printed."""
+    env = dict(os.environ, NUMBA_NUM_THREADS="2")
+    p = subprocess.Popen([ABM, "run", f"store.root={tmp_path / 'store'}", "n_seeds=2", "sim.duration_s=20",
+                          "progress=false"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                         env=env)
+    p.stdout.close()  # before the child's first line (its imports alone take most of a second)
+    err = p.stderr.read()
+    assert p.wait(timeout=300) == 141
+    assert err.strip().splitlines() == ["abm: stdout was closed by its reader (broken pipe): stopped"]
