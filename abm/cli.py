@@ -97,11 +97,6 @@ def task_config(cfg):
     return task
 
 
-def check_composes(verb: str, args: list[str]) -> str | None:
-    """Compose the config once (single runs only) so a bad override or a type error gets one line."""
-    return compose(verb, args)[1]
-
-
 def run_direct(module, cfg) -> None:
     """What Hydra's run of a DIRECT_VERBS task does that shows: the job's logging config, then the task on
     the config without its `hydra` node."""

@@ -88,6 +88,7 @@ def _curves_in_order(run, t_s, robot, belief, tiles, n_runs, n_tiles):
     same times as every other."""
     n = run.shape[0]
     empty = np.zeros(0)
+    not_in_order = (False, empty, np.zeros(0, np.int64), empty, empty, empty, empty)
     start = np.zeros(n_runs + 1, np.int64)
     for i in range(n):
         start[run[i] + 1] += 1
@@ -103,7 +104,7 @@ def _curves_in_order(run, t_s, robot, belief, tiles, n_runs, n_tiles):
     while r0 < n_runs and start[r0 + 1] == start[r0]:
         r0 += 1
     if r0 == n_runs:
-        return False, empty, np.zeros(0, np.int64), empty, empty, empty, empty
+        return not_in_order
     times = np.empty(start[r0 + 1] - start[r0])
     n_t = 0
     for q in range(start[r0], start[r0 + 1]):
@@ -112,7 +113,7 @@ def _curves_in_order(run, t_s, robot, belief, tiles, n_runs, n_tiles):
             times[n_t] = t_s[i]
             n_t += 1
         elif t_s[i] != times[n_t - 1]:  # time going back (a repeated run) or NaN
-            return False, empty, np.zeros(0, np.int64), empty, empty, empty, empty
+            return not_in_order
     swarm = np.empty((n_runs, n_t))
     cover = np.empty((n_runs, n_t))
     present = np.zeros(n_runs, np.bool_)
@@ -128,7 +129,7 @@ def _curves_in_order(run, t_s, robot, belief, tiles, n_runs, n_tiles):
             i = order[q]
             if j >= 0 and t_s[i] == times[j]:
                 if robot[i] <= robot[order[q - 1]]:
-                    return False, empty, np.zeros(0, np.int64), empty, empty, empty, empty
+                    return not_in_order
                 acc += belief[i]
                 cnt += 1
                 mx = max(mx, tiles[i])
@@ -138,12 +139,12 @@ def _curves_in_order(run, t_s, robot, belief, tiles, n_runs, n_tiles):
                 cover[r, j] = mx / n_tiles
             j += 1
             if j >= n_t or t_s[i] != times[j]:
-                return False, empty, np.zeros(0, np.int64), empty, empty, empty, empty
+                return not_in_order
             acc = belief[i]
             cnt = 1
             mx = tiles[i]
         if j != n_t - 1:
-            return False, empty, np.zeros(0, np.int64), empty, empty, empty, empty
+            return not_in_order
         swarm[r, j] = acc / cnt
         cover[r, j] = mx / n_tiles
     m = 0
