@@ -174,6 +174,14 @@ def _is_member(i, members, m):
     return False
 
 
+@njit(cache=True, inline="always")
+def _candidate(cand, q, cells):
+    """Candidate q of the running robot: cand[q] with a cell list, else robot q. Masked non-negative (robot
+    indices are): the compiler then drops the negative-index wraparound from every array access with it."""
+    i = cand[q] if cells else q
+    return i & 0x7FFFFFFFFFFFFFFF
+
+
 @njit(cache=True, _nrt=False)
 def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, fwd, phase, pause_ctr, tau,
                          seg_x, seg_y, seg_dx, seg_dy, seg_k, hx, hy, hmask, noise_key, layout, size_m, radius_m,
@@ -199,7 +207,7 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
         a = members[head]
         head += 1
         for c in range(m_cand):
-            i = cand[c] if cells else c
+            i = _candidate(cand, c, cells)
             if i == j:
                 continue
             if _is_member(i, members, m):
@@ -247,7 +255,7 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
     for q in range(m):
         a = members[q]
         for c in range(m_cand):
-            i = cand[c] if cells else c
+            i = _candidate(cand, c, cells)
             if i == j:
                 continue
             if _is_member(i, members, m):
@@ -684,7 +692,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 if k > 0:
                     if t + k > alone_until:  # else no robot can come within reach of the window
                         for q in range(m_cand):
-                            i = cand[q] if use_cells else q
+                            i = _candidate(cand, q, use_cells)
                             if i == j:
                                 continue
                             ct = clock[i]
@@ -824,7 +832,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 ny = seg_y[j] + kk * seg_dy[j]
                 touching = False
                 for q in range(m_cand):
-                    i = cand[q] if use_cells else q
+                    i = _candidate(cand, q, use_cells)
                     if i == j:
                         continue
                     if clock[i] == t and (nx - xs[i]) * (nx - xs[i]) + (ny - ys[i]) * (ny - ys[i]) < min_d2:
@@ -835,7 +843,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 for q in range(m_cand):
                     if not touching:
                         break
-                    i = cand[q] if use_cells else q
+                    i = _candidate(cand, q, use_cells)
                     if i == j:
                         continue
                     ct = clock[i]
@@ -899,7 +907,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             if reach > 0.0 and t > alone_until:
                 r2 = reach * reach
                 for q in range(m_cand):
-                    i = cand[q] if use_cells else q
+                    i = _candidate(cand, q, use_cells)
                     if i == j:
                         continue
                     ct = clock[i]
@@ -940,7 +948,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     # how long robot j stays alone: gap_i = (distance - lag - r_alone) closes by <= 2 step_m a step
                     q_alone = limit - t
                     for q in range(m_cand):
-                        i = cand[q] if use_cells else q
+                        i = _candidate(cand, q, use_cells)
                         if i == j:
                             continue
                         px, py, lag_m = _pose_at(i, t, clock[i], xs, ys, hx, hy, hmask, step_m)
