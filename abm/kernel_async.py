@@ -535,6 +535,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             for i in range(1, n):
                 if clock[i] < clock[j]:
                     j = i
+        j &= 0x7FFFFFFFFFFFFFFF  # (non-negative, as _candidate's: no wraparound at robot j's many array accesses)
         c_min = clock[j]
         # sends of steps every robot has passed enter the inboxes
         if absorbed < c_min:
