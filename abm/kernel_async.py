@@ -458,7 +458,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     # clocks, pose history (start-of-step positions) and per-step send buckets
     use_cells = n >= dims[D_CELL_MIN]
     h_len = history_length(n, use_cells)
-    hmask = h_len - 1
+    hmask = (h_len - 1) & 0x7FFFFFFFFFFFFFFF  # (non-negative: slots t & hmask index without wraparound)
     hxf = hx.reshape(n * h_len)  # the same memory, flat: the history fills store contiguously
     hyf = hy.reshape(n * h_len)
     uh = uint64(h_len)  # flat index of (robot i, step t): i * h_len + (t & hmask), unsigned (no wraparound test)
