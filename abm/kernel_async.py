@@ -110,6 +110,7 @@ from abm.sensing import exact_reading_mm, noisy_reading_mm
 from abm.strategies import hooks as SH
 
 CELLS_HISTORY = 128  # history_length with a cell list
+NON_NEGATIVE = 0x7FFFFFFFFFFFFFFF  # an index & this is known non-negative: no wraparound where it indexes
 
 
 @njit(cache=True)
@@ -180,7 +181,7 @@ def _candidate(cand, q, cells):
     indices are), which lets the compiler drop the negative-index wraparound where it sees the mask (object
     code of the event kernel: 213 instructions and 154 stack loads fewer, with the two masks below)."""
     i = cand[q] if cells else q
-    return i & 0x7FFFFFFFFFFFFFFF
+    return i & NON_NEGATIVE
 
 
 @njit(cache=True, _nrt=False)
@@ -459,7 +460,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     # clocks, pose history (start-of-step positions) and per-step send buckets
     use_cells = n >= dims[D_CELL_MIN]
     h_len = history_length(n, use_cells)
-    hmask = (h_len - 1) & 0x7FFFFFFFFFFFFFFF  # (non-negative: slots t & hmask index without wraparound)
+    hmask = (h_len - 1) & NON_NEGATIVE  # (non-negative: slots t & hmask index without wraparound)
     hxf = hx.reshape(n * h_len)  # the same memory, flat: the history fills store contiguously
     hyf = hy.reshape(n * h_len)
     uh = uint64(h_len)  # flat index of (robot i, step t): i * h_len + (t & hmask), unsigned (no wraparound test)
@@ -536,7 +537,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             for i in range(1, n):
                 if clock[i] < clock[j]:
                     j = i
-        j &= 0x7FFFFFFFFFFFFFFF  # (non-negative, as _candidate's: no wraparound at robot j's many array accesses)
+        j &= NON_NEGATIVE  # (non-negative, as _candidate's: no wraparound at robot j's many array accesses)
         c_min = clock[j]
         # sends of steps every robot has passed enter the inboxes
         if absorbed < c_min:
