@@ -32,7 +32,11 @@ Reference counting: numba increments and decrements (atomically) the reference c
 a compiled function receives and of every slice or alias it makes. In the per-step paths that was
 26 % of the event kernel's time (perf), so helpers that only read or write existing arrays are
 compiled with `_nrt=False` (numba's flag for code without its runtime: no counting; they allocate
-nothing), and bodies are passed as (xs, ys, count), never as slices.
+nothing), and bodies are passed as (xs, ys, count), never as slices. Inlining such a helper with numba's
+inline="always" brings the counting back: each array parameter is a new binding, counted up and down, and in
+the event kernel (thousands of basic blocks, more than numba's pruning of these counts examines) the counts
+stay. So its helpers that run per PULL, per absorbed send step or per series sample are calls, not inlined
+(callgrind, canonical run with the 1-s series: 0.9 M atomic count operations per run before, 4 k after).
 """
 
 from __future__ import annotations

@@ -293,7 +293,7 @@ def static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, f
     return k, m
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False)
 def _sample(i, r, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs, pair_of, pair_a, pair_b, ser_pair,
             ser_pose, ser_state, ser_dec):
     """Series sample r of robot i: its state at the start of the sample step; its belief's posterior is noted
@@ -312,11 +312,12 @@ def _sample(i, r, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs, pair_
     return n_pairs
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False)
 def _sample_due(i, every, n_rec, no_sample, nxt_s, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs, pair_of,
                 pair_a, pair_b, ser_pair, ser_pose, ser_state, ser_dec):
     """Robot i's sample at its next sample step nxt_s[i] (where its clock stands), then the step after it
-    (no_sample once the series is full). Returns the number of posteriors noted."""
+    (no_sample once the series is full). Returns the number of posteriors noted. (A call, as `_sample`: inlined,
+    its fifteen array parameters were 30 atomic reference-count operations per sample; `abm.kernel`.)"""
     r = nxt_s[i] // every
     n_pairs = _sample(i, r, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs, pair_of, pair_a, pair_b,
                       ser_pair, ser_pose, ser_state, ser_dec)

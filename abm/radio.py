@@ -77,7 +77,7 @@ def _deliver(k, val, s, latency, n_steps, clock, inbox_white, inbox_n, ri, pend)
     pend[k, slot, 2] += 1
 
 
-@njit(cache=True, _nrt=False, inline="always")
+@njit(cache=True, _nrt=False)
 def inbox_at_pull(k, t, inbox_white, inbox_n, pend, tot, own):
     """Robot k pulls at step t: its inbox is complete (its pending deliveries due by t, or the running
     totals less its own messages and what it consumed before)."""
@@ -104,10 +104,11 @@ def deliveries_from_totals(n, ri, tot, own):
             ri[k, R_DELIVERED] = tot[T_DELIVERED] - own[k, O_DELIVERED]
 
 
-@njit(cache=True, _nrt=False, inline="always")
+@njit(cache=True, _nrt=False)
 def absorb_totals(absorbed, upto, n_steps, hmask, b_cnt, b_sender, b_val, tot, own):
-    """`absorb_sends` for the paper's radio (running totals): few arguments, inlined (a call's array
-    arguments are reference-counted, and the four-robot kernel absorbs every few steps)."""
+    """`absorb_sends` for the paper's radio (running totals): few arguments. A call, not inlined: numba's
+    inline="always" binds each array parameter in the event kernel with an atomic reference count up and
+    down (see `abm.kernel`'s docstring), a call to an `_nrt=False` function with none."""
     while absorbed < upto:
         slot = absorbed & hmask
         for e in range(b_cnt[slot]):
