@@ -136,7 +136,7 @@ N_FIELDS = 8
 _A, _B, _X, _C, _D, _H, _M, _DONE = (f * LANES for f in range(N_FIELDS))
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)  # (no reference counts: it runs once per value)
 def _lane_load(k, a, b, x, out, st, bt, flip, idx, l):
     """Lane l takes the next value from index k on that needs a continued fraction; the values before it that
     need none are written to `out` at once (as `betainc` computes them). Returns the next index; idx[l] = -1
@@ -196,7 +196,7 @@ def betainc_many(a, b, x, out):
                     live -= 1 if idx[l] < 0 else 0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _lanes_step(st):
     """The next iteration m of `_betacf` in every lane not done; returns how many are done (a lane is done
     after the iteration that converges, or the last). No division here divides by zero (the _TINY guards, as
