@@ -22,10 +22,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import ndimage
 
 METRICS = ("fill_ratio_true", "moran_i", "n_patches", "mean_patch_tiles", "boundary_share", "block_entropy")
-_ROOK = ndimage.generate_binary_structure(2, 1)
+_ROOK = np.array([[False, True, False], [True, True, True], [False, True, False]])  # 4-connectivity
 
 
 def _grid(surface) -> np.ndarray:
@@ -53,6 +52,8 @@ def moran_i(surface) -> float:
 
 def patches(surface) -> tuple[int, float]:
     """(n_patches, mean_patch_tiles): 4-connected components of white plus those of black."""
+    from scipy import ndimage  # here: scipy.ndimage takes 0.15-0.3 s to import, off every command's start
+
     g = _grid(surface)
     n = ndimage.label(g, structure=_ROOK)[1] + ndimage.label(~g, structure=_ROOK)[1]
     return int(n), g.size / n
