@@ -7,6 +7,7 @@ one-line error instead of Hydra's multi-line report.
 from __future__ import annotations
 
 import atexit
+import gc
 import importlib
 import os
 import sys
@@ -108,7 +109,11 @@ def run_direct(module, cfg) -> None:
     module.main.__wrapped__(task_config(cfg))
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None, freeze_gc: bool = False) -> None:
+    """The `abm` command line. freeze_gc (the console script): once the verb's modules are imported and its
+    config composed, every object so far leaves the garbage collector's view (gc.freeze): numba's, scipy's
+    and matplotlib's modules are hundreds of thousands of objects that each full collection would walk
+    again (`abm evaluate` of the paper grid: 0.25 s of CPU in 5 full collections)."""
     argv = list(sys.argv if argv is None else argv)
     if len(argv) < 2 or argv[1] not in VERBS:
         got = argv[1] if len(argv) > 1 else ""
@@ -135,6 +140,8 @@ def main(argv: list[str] | None = None) -> None:
     if err:
         print(f"abm {verb}: error: {err}", file=sys.stderr)
         sys.exit(2)
+    if freeze_gc:
+        gc.freeze()
     if direct and cfg is not None:
         run_direct(module, cfg)
         return
@@ -154,7 +161,7 @@ def console() -> None:
     reader of stdout that went away (`abm run ... | head -1`): one line on stderr and exit status 141, as a
     SIGPIPE would give, instead of a traceback (what was handed to the store's writer is written whole)."""
     try:
-        main()
+        main(freeze_gc=True)
         sys.stdout.flush()
     except BrokenPipeError:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing more reaches the pipe

@@ -95,3 +95,18 @@ def test_closed_stdout_gives_one_line_and_status_141(tmp_path):
     err = p.stderr.read()
     assert p.wait(timeout=300) == 141
     assert err.strip().splitlines() == ["abm: stdout was closed by its reader (broken pipe): stopped"]
+
+
+def test_console_freezes_the_import_time_objects_before_the_verb(tmp_path):
+    """The console script runs a verb with the objects of its imports out of the collector's view (gc.freeze);
+    main() as a library call (tests, notebooks) leaves the collector as it is."""
+    code = ("import gc, sys\n"
+            "from abm import cli\n"
+            "seen = []\n"
+            "cli.run_direct = lambda module, cfg: seen.append(gc.get_freeze_count())\n"
+            "cli.main(['abm', 'store', 'info', f'store.root={sys.argv[1]}'], freeze_gc=sys.argv[2] == '1')\n"
+            "print(seen[0])\n")
+    frozen = [int(subprocess.run([sys.executable, "-c", code, str(tmp_path / "store"), flag], capture_output=True,
+                                 text=True, check=True, timeout=300).stdout.split()[-1]) for flag in ("1", "0")]
+    assert frozen[0] > 10_000  # numba, hydra, polars: far more than a few objects
+    assert frozen[1] == 0
