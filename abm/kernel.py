@@ -36,7 +36,8 @@ nothing), and bodies are passed as (xs, ys, count), never as slices. Inlining su
 inline="always" brings the counting back: each array parameter is a new binding, counted up and down, and in
 the event kernel (thousands of basic blocks, more than numba's pruning of these counts examines) the counts
 stay. So its helpers that run per PULL, per absorbed send step or per series sample are calls, not inlined
-(callgrind, canonical run with the 1-s series: 0.9 M atomic count operations per run before, 4 k after).
+(callgrind, canonical run with the 1-s series: 0.8 M atomic count operations per run from the event loop
+before, 8 k after, on its rarer paths).
 """
 
 from __future__ import annotations
