@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None, freeze_gc: bool = False) -> None:
     """The `abm` command line. freeze_gc (the console script): once the verb's modules are imported and its
     config composed, every object so far leaves the garbage collector's view (gc.freeze): numba's, scipy's
     and matplotlib's modules are hundreds of thousands of objects that each full collection would walk
-    again (`abm evaluate` of the paper grid: 0.25 s of CPU in 5 full collections)."""
+    again (`abm evaluate` of the paper grid: five full collections, 0.27-0.30 s of CPU, 0.14-0.17 s frozen)."""
     argv = list(sys.argv if argv is None else argv)
     if len(argv) < 2 or argv[1] not in VERBS:
         got = argv[1] if len(argv) > 1 else ""
