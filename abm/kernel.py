@@ -34,10 +34,10 @@ a compiled function receives and of every slice or alias it makes. In the per-st
 compiled with `_nrt=False` (numba's flag for code without its runtime: no counting; they allocate
 nothing), and bodies are passed as (xs, ys, count), never as slices. Inlining such a helper with numba's
 inline="always" brings the counting back: each array parameter is a new binding, counted up and down, and in
-the event kernel (thousands of basic blocks, more than numba's pruning of these counts examines) the counts
-stay. So its helpers that run per PULL, per absorbed send step or per series sample are calls, not inlined
+the event kernel (1,124 basic blocks after optimisation; numba's pruning of these counts searches at most 1,000)
+the counts stay. So its helpers that run per PULL, per absorbed send step or per series sample are calls, not inlined
 (callgrind, canonical run with the 1-s series: 0.8 M atomic count operations per run from the event loop
-before, 8 k after, on its rarer paths).
+before, 8 k after).
 """
 
 from __future__ import annotations
