@@ -3,10 +3,11 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-$(BIN)/.installed: pyproject.toml
+$(BIN)/.installed: pyproject.toml examples/strategy_plugin/pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[test]'
+	$(BIN)/python -m pip install -q --no-deps -e examples/strategy_plugin
 	touch $@
 
 $(BIN)/.notebook: $(BIN)/.installed
@@ -18,7 +19,7 @@ run: $(BIN)/.installed
 	$(BIN)/abm run n_seeds=16 sim.duration_s=900
 
 test: $(BIN)/.installed
-	$(BIN)/python -m pytest -q -x
+	$(BIN)/python -m pytest -q -x tests examples/strategy_plugin/tests
 
 bench: $(BIN)/.installed
 	$(BIN)/abm bench

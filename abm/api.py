@@ -46,6 +46,7 @@ ID_FIELDS_ADDED: dict[str, object] = {
     "controller.strategy": "chiu2023",  # issue 16: decision strategies (the paper's rule before)
     "controller.explore_mean_s": 10.0, "controller.dissemination_g_s": 10.0,  # opinion rules only
     "controller.broadcast_every_steps": 12, "controller.majority_g": 2,
+    "controller.params": {},  # issue 26: a plug-in strategy's own parameters (hashed with their defaults filled in)
 }
 
 
@@ -87,6 +88,12 @@ def effective_config(cfg, controller: ControllerConfig | None = None) -> dict:
     sc = Scenario.from_config(cfg)
     ctrl = cfg.controller if controller is None else controller
     ctrl_d = _effective("controller", ctrl)
+    from abm import strategies
+
+    own = strategies.get(ctrl.strategy).own_params() if ctrl.strategy in strategies.names() else ()
+    if own:  # every own parameter, defaults included: a plug-in's new default must not reuse old run ids
+        values = strategies.get(ctrl.strategy).param_values(ctrl)
+        ctrl_d["params"] = {p.name: values[p.name] for p in own}
     for k in ("tau", "s", "h"):
         ctrl_d[k] = int(ctrl_d[k])
     ctrl_d["d_mm"] = float(ctrl_d["d_mm"])

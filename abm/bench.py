@@ -213,6 +213,7 @@ def run_bench(cfg, presets: list[str], n_runs: int, ref_duration_s: float, out_d
         bench = BenchConfig(arena=cfg.arena, robot=cfg.robot, comms=cfg.comms, sim=cfg.sim, fitness=cfg.fitness)
     bench_scaling.check(bench)
     check_throughput(bench)
+    names = strategy_names(bench.strategies)  # (an unknown name: one line before anything runs)
     load = list(os.getloadavg())  # a shared machine: timings are only ever slowed down by others
     rows = []
     for name in presets:
@@ -226,9 +227,9 @@ def run_bench(cfg, presets: list[str], n_runs: int, ref_duration_s: float, out_d
         "duration_s": cfg.sim.duration_s, "kernel": rows, "startup_s": startup,
     }
     payload["table"] = format_table(rows, startup)
-    if bench.strategies:
+    if names:
         progress("bench: strategies ...")
-        payload["strategies"] = bench_strategies(cfg, list(bench.strategies), n_runs)
+        payload["strategies"] = bench_strategies(cfg, names, n_runs)
         payload["table"] += "\n\n" + format_strategy_table(payload["strategies"])
     if bench.swarm_sizes:
         progress("bench: swarm sizes ...")
@@ -253,6 +254,19 @@ def run_bench(cfg, presets: list[str], n_runs: int, ref_duration_s: float, out_d
     return payload
 
 
+def strategy_names(chosen) -> list[str]:
+    """bench.strategies: null -> every registered strategy (chiu2023 first, the baseline); unknown names are a
+    one-line ConfigError."""
+    from abm import strategies
+    from abm.errors import ConfigError
+
+    names = strategies.names() if chosen is None else list(chosen)
+    for name in names:
+        if name not in strategies.names():
+            raise ConfigError("strategies", name, f"must be among {strategies.names()}")
+    return sorted(names, key=lambda n: (n != "chiu2023", n))
+
+
 def strategy_controller(name: str) -> ControllerConfig:
     """A strategy with its declared defaults on the paper's empirical walk (as grid=strategies runs it)."""
     from abm import strategies
@@ -274,15 +288,14 @@ def bench_strategies(cfg: RunConfig, names: list[str], n_runs: int) -> list[dict
             best[name] = min(best[name], _time(lambda c=c: simulate(sc, c, seeds, threads=1)))
     base = best.get("chiu2023", float("nan"))
     return [{"strategy": name, "s_per_run_1thread": best[name] / n_runs, "vs_chiu2023": best[name] / base,
-             "kernel": "synchronous events" if _timed(name) else "events"} for name in names]
+             "kernel": "events, timed" if _timed(name) else "events"} for name in names]
 
 
 def _timed(name: str) -> bool:
-    """A strategy with timed events runs on the stepped kernel's synchronous event mode."""
+    """A strategy with timed events of its own (its events on each robot's clock, in the event kernel)."""
     from abm import strategies
-    from abm.strategies import hooks
 
-    return strategies.get(name).sid >= hooks.FIRST_TIMED
+    return strategies.get(name).timed
 
 
 def format_strategy_table(rows: list[dict]) -> str:

@@ -26,7 +26,8 @@ CONFIG_NAMES = {"store": "store_admin"}  # a verb whose config is not conf/<verb
 STORE_ACTIONS = ("info", "verify", "repair", "compact")
 
 USAGE = ("usage: abm {" + ",".join(VERBS) + "} [key=value ...] [-m for a multirun sweep]\n"
-         "       abm store {" + ",".join(STORE_ACTIONS) + "} [store.root=...] [campaign=...]")
+         "       abm store {" + ",".join(STORE_ACTIONS) + "} [store.root=...] [campaign=...]\n"
+         "       abm strategies   (every decision strategy: where it comes from, its parameters)")
 
 
 def conf_dir() -> Path:
@@ -35,7 +36,12 @@ def conf_dir() -> Path:
 
 def group_options(group: str) -> list[str]:
     folder = conf_dir() / group
-    return sorted(p.stem for p in folder.glob("*.yaml"))
+    options = {p.stem for p in folder.glob("*.yaml")}
+    if group == "strategy":  # installed plug-ins have a preset too (abm.hydra_conf.plugin_presets)
+        from abm import strategies
+
+        options |= set(strategies.names())
+    return sorted(options)
 
 
 def check_group_choices(args: list[str]) -> str | None:
@@ -115,12 +121,16 @@ def main(argv: list[str] | None = None, freeze_gc: bool = False) -> None:
     and matplotlib's modules are hundreds of thousands of objects that each full collection would walk
     again (`abm evaluate` of the paper grid: five full collections, 0.27-0.30 s of CPU, 0.14-0.17 s frozen)."""
     argv = list(sys.argv if argv is None else argv)
+    if len(argv) >= 2 and argv[1] == "strategies":
+        from abm.commands import strategies as strategies_verb
+
+        sys.exit(strategies_verb.main(argv[2:]))
     if len(argv) < 2 or argv[1] not in VERBS:
         got = argv[1] if len(argv) > 1 else ""
         if got in ("-h", "--help"):
             print(USAGE)
             return
-        print(f"abm: verb {got!r} is unknown: one of {list(VERBS)}\n{USAGE}", file=sys.stderr)
+        print(f"abm: verb {got!r} is unknown: one of {[*VERBS, 'strategies']}\n{USAGE}", file=sys.stderr)
         sys.exit(2)
     verb = argv[1]
     if verb == "store":  # `abm store <action> ...` -> action=<action>

@@ -68,6 +68,9 @@ class ControllerConfig:
     dissemination_g_s: float = 10.0
     broadcast_every_steps: int = 12
     majority_g: int = 2
+    # a plug-in strategy's own parameters by name (abm.strategies.base: those not fields above); its preset
+    # `strategy=<name>` fills in the declared defaults
+    params: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -150,8 +153,9 @@ class BenchConfig:
     scaling_workers: int = 2
     scaling_repeat: int = 2  # best of this many timings of local and of dask
     swarm_sizes: list[int] = field(default_factory=lambda: [4, 100, 1000, 10_000])  # [] to skip (abm.bench_swarm)
-    # decision strategies timed on the canonical scenario (their defaults, the empirical walk); [] to skip
-    strategies: list[str] = field(default_factory=lambda: ["chiu2023", "individual", "ebert2020", "dmvd", "dmmd", "dc"])
+    # decision strategies timed on the canonical scenario (their defaults, the empirical walk); null: every
+    # registered one (installed plug-ins included); [] to skip
+    strategies: Optional[list[str]] = None
     swarm_duration_s: float = 300.0  # simulated seconds per swarm-size timing (short runs time their start-up)
     # whole-command overhead (abm.bench.bench_command_overhead): `abm run` of command_overhead_runs
     # canonical runs (duration_s each) as a subprocess vs the kernel calls of the same batches in-process

@@ -16,7 +16,10 @@ from abm import kernel as K
 from abm import kernel_async as KA
 from abm.config import ControllerConfig
 from abm.fitness import fitness_from_log
-from abm.scenario import Scenario, controller_arrays, correct_decisions, initial_poses, run_key, tile_pattern
+from abm import strategies
+from abm.strategies.interface import kernel_hooks
+from abm.scenario import (Scenario, controller_arrays, correct_decisions, initial_poses, run_key, strategy_arrays,
+                          tile_pattern)
 
 
 @dataclass
@@ -62,7 +65,7 @@ KERNELS = ("events", "stepped")
 
 
 def _dims(sc: Scenario, controllers, series_every: int, dec_cap: int, msg_cap: int, readings: bool, kernel: str,
-          cell_min_robots: int | None = None, chunks: int = 1, queue_start: int | None = None):
+          cell_min_robots: int | None = None, chunks: int = 1, queue_start: int | None = None, strategy=None):
     turn = {int(c.turn_steps_max) for c in controllers}
     pause = {int(c.pause_steps) for c in controllers}
     if len(turn) != 1 or len(pause) != 1:
@@ -82,6 +85,11 @@ def _dims(sc: Scenario, controllers, series_every: int, dec_cap: int, msg_cap: i
     d[K.D_CELL_MIN] = K.CELL_MIN_ROBOTS if cell_min_robots is None else int(cell_min_robots)
     d[K.D_CHUNKS] = max(1, int(chunks))
     d[K.D_QUEUE_START] = K.QUEUE_START if queue_start is None else int(queue_start)
+    if strategy is not None:
+        d[K.D_TIMED] = int(strategy.timed)
+        d[K.D_EACH] = int(strategy.messages == "each")
+        d[K.D_RULE_INTS] = len(strategy.int_slots)
+        d[K.D_RULE_FLOATS] = len(strategy.float_slots)
     return d
 
 
@@ -105,6 +113,15 @@ def simulate(scenario: Scenario, controllers: list[ControllerConfig] | Controlle
     controllers = list(controllers)
     if len(controllers) != b:
         raise ValueError(f"{len(controllers)} controllers for {b} seeds")
+    kwargs = dict(series_every_steps=series_every_steps, record_readings=record_readings, msg_capacity=msg_capacity,
+                  threads=threads, kernel=kernel, cell_min_robots=cell_min_robots, queue_start=queue_start)
+    names = sorted({c.strategy for c in controllers})
+    if len(names) > 1:  # one strategy's hooks per kernel call: the batch in one part per strategy
+        parts = {name: [k for k, c in enumerate(controllers) if c.strategy == name] for name in names}
+        results = {name: simulate(scenario, [controllers[k] for k in idx], seeds[idx], **kwargs)
+                   for name, idx in parts.items()}
+        return _merged(results, parts, controllers, seeds)
+    strategy = strategies.get(names[0] if names else "chiu2023")
     sc = scenario
     n = sc.robot.n
     white = np.stack([tile_pattern(sc, int(s)) for s in seeds]) if b else np.zeros((0, sc.arena.tiles**2), np.uint8)
@@ -114,6 +131,7 @@ def simulate(scenario: Scenario, controllers: list[ControllerConfig] | Controlle
     th0 = np.array([p[2] for p in poses]).reshape(b, n)
     keys = np.array([run_key(int(s)) for s in seeds], dtype=np.uint64)
     ci, cf = controller_arrays(controllers, sc.sim.dt_s)
+    pi, pf = strategy_arrays(strategy, controllers, sc.sim.dt_s)
     correct = correct_decisions(sc, white) if b else np.zeros(0, np.int64)  # per run (bernoulli: its own surface)
     phys = sc.phys()
     layout = sc.layout()
@@ -127,7 +145,7 @@ def simulate(scenario: Scenario, controllers: list[ControllerConfig] | Controlle
     try:
         while True:
             dims = _dims(sc, controllers, every, dec_cap, msg_capacity, record_readings, kernel, cell_min_robots,
-                         used_threads, queue_start)
+                         used_threads, queue_start, strategy)
             out_ri = np.zeros((b, n, K.N_RI), np.int64)
             out_rf = np.zeros((b, n, K.N_RF))
             dec_step = np.zeros((b, n, dec_cap), np.int64)
@@ -144,7 +162,7 @@ def simulate(scenario: Scenario, controllers: list[ControllerConfig] | Controlle
             batch = KA.simulate_batch if kernel == "events" else K.simulate_batch
             batch(white, x0, y0, th0, keys, ci, cf, phys, dims, layout, correct, out_ri, out_rf,
                              dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec, ser_cov, ser_read,
-                             msg_log, msg_count, covered)
+                             msg_log, msg_count, covered, kernel_hooks(strategy.hooks), pi, pf)
             if b == 0 or out_ri[..., K.R_N_DEC].max() <= dec_cap:
                 break
             dec_cap = int(out_ri[..., K.R_N_DEC].max()) * 2  # rare: a robot flipped more than the log holds
@@ -166,3 +184,33 @@ def simulate(scenario: Scenario, controllers: list[ControllerConfig] | Controlle
     if msg_capacity > 0:
         res.msg_log, res.msg_count = msg_log, msg_count
     return res
+
+
+def _merged(results: dict, parts: dict, controllers: list, seeds: np.ndarray) -> BatchResult:
+    """One BatchResult from per-strategy parts (`parts`: strategy -> the runs' positions in the batch), every
+    array back in the batch's order (the decision logs padded to the widest)."""
+    first = next(iter(results.values()))
+    b = seeds.shape[0]
+    out = BatchResult(scenario=first.scenario, controllers=controllers, seeds=seeds, white=None, init_pose=None,
+                      robot_int=None, robot_float=None, dec_step=None, dec_val=None, robot_fitness=None,
+                      tiles_covered=None, series_every_steps=first.series_every_steps)
+    cap = max(r.dec_step.shape[2] for r in results.values())
+    for name in ("white", "init_pose", "robot_int", "robot_float", "dec_step", "dec_val", "robot_fitness",
+                 "tiles_covered", "series_pose", "series_belief", "series_state", "series_decision", "series_covered",
+                 "series_readings", "msg_log", "msg_count"):
+        if getattr(first, name) is None:
+            continue
+        arrays = {k: getattr(r, name) for k, r in results.items()}
+        if name in ("dec_step", "dec_val"):
+            fill = 0 if name == "dec_step" else -1
+            arrays = {k: np.pad(a, ((0, 0), (0, 0), (0, cap - a.shape[2])), constant_values=fill)
+                      for k, a in arrays.items()}
+        full = np.empty((b, *first_shape(arrays)), next(iter(arrays.values())).dtype)
+        for k, idx in parts.items():
+            full[idx] = arrays[k]
+        setattr(out, name, full)
+    return out
+
+
+def first_shape(arrays: dict) -> tuple:
+    return next(iter(arrays.values())).shape[1:]

@@ -40,7 +40,24 @@ def register() -> None:
         cs.store(name=f"{group}_schema", group=group, node=schema)
     cs.store(name="run_schema", node=C.RunConfig)
     cs.store(name="bench_schema", node=C.BenchConfig)
+    for name, node in plugin_presets().items():
+        cs.store(group="strategy", name=name, node=node, package="_global_")
     _registered = True
+
+
+def plugin_presets() -> dict[str, dict]:
+    """`strategy=<name>` for each installed plug-in strategy (no YAML of its own in conf/strategy): the
+    controller's strategy, its declared defaults and fixed values, and its own parameters' defaults."""
+    from abm import strategies
+
+    out = {}
+    for name in strategies.names():
+        s = strategies.get(name)
+        if s.source == "built-in" or (Path(CONF_DIR) / "strategy" / f"{name}.yaml").exists():
+            continue
+        out[name] = {"controller": {"strategy": name, **s.defaults, **s.fixed,
+                                    "params": {p.name: p.default for p in s.own_params()}}}
+    return out
 
 
 @contextmanager

@@ -23,7 +23,7 @@ Arrays, not config objects, cross this boundary; abm.layout names their columns.
 Where each idea lives: abm.layout (constants and array layouts), abm.motion (segments, spins, walk
 redraws), abm.skip (how many next steps are trivial, in closed form), abm.sensing and abm.controller
 (ray casts, the RW trigger and CA rules), abm.fsm (the rare FSM transitions), abm.radio (broadcasts
-and the event kernel's send buckets), abm.strategies.hooks (the decision rules), this module (the
+and the event kernel's send buckets), abm.strategies.interface (the decision rules' hooks, called as first-class functions), this module (the
 stepped loop, its synchronous event mode and the cell list) and abm.kernel_async (the event loop).
 The per-step RW, CA and move code stays written out in both loops: factored into shared inlined
 helpers it measured 40 % slower (stepped) and 10-20 % slower (event kernel's pose lookups).
@@ -52,7 +52,7 @@ from abm.betainc import betainc
 from abm.controller import (BACKWARD, FORWARD, LEFT, RIGHT, SIDE_BLACK, SIDE_NONE, SIDE_WHITE, STOP,  # noqa: F401
                             ca_command, ca_transition, credible_change, front_below_d, front_clear)
 from abm.sensing import exact_reading_mm, noisy_reading_mm
-from abm.strategies import hooks as SH
+from abm.strategies.interface import NEVER, NO_MESSAGE
 from abm.fsm import check, observe, write_outputs  # noqa: F401
 from abm.motion import (SPIN_TABLE_STEPS, _centre_limit, spin_cos_sin, spin_table, walk_redraw,  # noqa: F401
                         whole_steps)
@@ -62,7 +62,8 @@ from abm.skip import (_band_at, _band_reads_below, _band_steps, _front_in_band, 
 
 from abm.layout import *  # noqa: E402,F401,F403 - the layout constants, re-exported as kernel.<NAME>
 from abm.layout import (CA, CF_ALPHA0, CF_BETA0, CF_D_MM, CF_P_C, CF_THETA, CI_FEEDBACK, CI_H, CI_S,  # noqa: E402
-                        CI_S1, CI_STRATEGY, CI_TAU, D_CELL_MIN, D_DEC_CAP, D_EVENTS, D_LATENCY, D_MSG_CAP, D_N,
+                        CI_TAU, D_CELL_MIN, D_DEC_CAP, D_EACH, D_EVENTS, D_LATENCY, D_MSG_CAP, D_N, D_RULE_FLOATS,
+                        D_RULE_INTS, D_TIMED,
                         D_PAUSE, D_QUEUE_START, D_READINGS, D_SERIES_EVERY, D_STEPS, D_TILES, D_TURN_MAX, M_DELIVER_STEP,
                         M_RECEIVER, M_SEND_STEP, M_SENDER, M_VALUE, OBS, P_COMM_RANGE, P_DROP, P_DTHETA, P_FLIP,
                         P_FRONT_OFF, P_NOISE_MM, P_RADIUS, P_RANGE_MM, P_SIZE, P_STEP, P_TILE, PAUSE, PULL,
@@ -100,8 +101,9 @@ def _cell_neighbours(i, cell, n_cells, head, nxt, xs, ys, nbx, nby):
 @njit(cache=True)
 def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correct,
                  out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
-                 ser_cov, ser_read, msg_log, msg_count):
-    """One run from its initial poses to the end; writes into the given output slices."""
+                 ser_cov, ser_read, msg_log, msg_count, rule, pi, pf):
+    """One run from its initial poses to the end; writes into the given output slices. `rule`: the strategy's
+    hooks (abm.strategies.interface.Hooks), pi and pf its packed parameters."""
     n = dims[D_N]
     n_tiles = dims[D_TILES]
     n_steps = dims[D_STEPS]
@@ -116,8 +118,7 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
     tau = ci[CI_TAU]
     s_max = ci[CI_S]
     h = ci[CI_H]
-    feedback = ci[CI_FEEDBACK] != 0
-    sid = ci[CI_STRATEGY]
+    feedback = ci[CI_FEEDBACK]
     d_mm = cf[CF_D_MM]
     p_c = cf[CF_P_C]
     theta = cf[CF_THETA]
@@ -206,16 +207,16 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
     # belief p is needed only for records: keep the (alpha, beta) of the last PULL, evaluate lazily
     pulled_a = np.full(n, cf[CF_ALPHA0])
     pulled_b = np.full(n, cf[CF_BETA0])
-    # a strategy with timed events of its own (opinion rules): its state and next timed step per robot
-    timed = sid >= SH.FIRST_TIMED
+    # the strategy: its state, stream keys and (timed strategies) next timed step per robot
+    timed = dims[D_TIMED] != 0
+    each = dims[D_EACH] != 0  # each delivered message to its receive hook (else inbox counts)
     strat_key = np.empty(n, np.uint64)
     for i in range(n):
         strat_key[i] = rng.stream_key(run_key, rng.PURPOSE_STRATEGY, i)
-    ss = np.zeros((n, SH.N_SS), np.int64)
-    sf = np.zeros((n, SH.N_SF))
-    strat_next = np.full(n, SH.NEVER, np.int64)
-    if timed:
-        SH.timed_init(sid, n, strat_key, ss, sf, decision, ri, dec_step, dec_val, dec_cap, strat_next, ci, cf)
+    ss = np.zeros((n, max(1, dims[D_RULE_INTS])), np.int64)
+    sf = np.zeros((n, max(1, dims[D_RULE_FLOATS])))
+    strat_next = np.full(n, NEVER, np.int64)
+    rule.init(n, strat_key, ss, sf, pi, pf, decision, ri, dec_step, dec_val, strat_next)
     sampled = np.zeros(n_tiles * n_tiles, np.bool_)
     covered = 0
     # per-robot stream keys
@@ -282,8 +283,9 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
         # -- (1) radio events due at t enter the inboxes (at the run's end: those due before it)
         while q_len > 0 and q_step[q_head] <= min(t, n_steps - 1):
             j = q_recv[q_head]
-            if timed:
-                SH.receive(sid, j, q_sender[q_head], q_send[q_head], q_val[q_head], strat_key, ss, sf, ri, ci[CI_S1])
+            if each:
+                rule.receive(j, q_step[q_head], q_sender[q_head], q_send[q_head], q_val[q_head], strat_key, ss, sf, pi,
+                             pf, ri)
             else:
                 inbox_white[j] += q_val[q_head]
                 inbox_n[j] += 1
@@ -352,9 +354,10 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
             else:
                 m_nb = n  # nbx, nby hold every start-of-step position
             if timed and t >= strat_next[i]:
-                value = SH.timer(sid, i, t, strat_key, ss, sf, decision, ri, dec_step, dec_val, dec_cap, strat_next,
-                                 ci, cf)
-                if value != SH.NO_MESSAGE:
+                value = rule.timer(i, t, strat_key, ss, sf, pi, pf, decision, ri, dec_step, dec_val, strat_next)
+                if strat_next[i] <= t:  # (a timer's next step is later: at the earliest the next one)
+                    strat_next[i] = t + 1
+                if value != NO_MESSAGE:
                     q_step, q_send, q_sender, q_recv, q_val, q_head, q_len = enqueue_broadcast(
                         i, t, value, n, xs, ys, comm_range, comm_r2, drop_p, drop_key, latency, ri, q_step, q_send,
                         q_sender, q_recv, q_val, q_head, q_len)
@@ -404,20 +407,19 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
             elif st == OBS:
                 covered += observe(i, xs[i], ys[i], tile_m, n_tiles, white, flip_p, flip_key, ri, alpha, beta, obs,
                                    last_colour, sampled)
-                if timed:
-                    SH.observe(sid, i, last_colour[i], decision, ss)
+                rule.observe(i, t, last_colour[i], strat_key, ss, sf, pi, pf, decision)
                 fsm[i] = SEND
             elif st == SEND:
-                value = SH.message_value(sid, decision[i], last_colour[i], feedback)
-                if value != SH.NO_MESSAGE:
+                value = rule.message(i, t, last_colour[i], feedback, strat_key, ss, sf, pi, pf, decision)
+                if value != NO_MESSAGE:
                     q_step, q_send, q_sender, q_recv, q_val, q_head, q_len = enqueue_broadcast(
                         i, t, value, n, xs, ys, comm_range, comm_r2, drop_p, drop_key, latency, ri, q_step, q_send,
                         q_sender, q_recv, q_val, q_head, q_len)
                     q_cap = q_step.shape[0]
                 fsm[i] = PULL
             elif st == PULL:
-                fsm[i] = SH.pull(sid, i, alpha, beta, inbox_white, inbox_n, ri, R_CONSUMED, pulled_a, pulled_b, side,
-                                 decision, obs_start, theta, p_c)
+                fsm[i] = rule.pull(i, t, strat_key, ss, sf, pi, pf, alpha, beta, inbox_white, inbox_n, ri, pulled_a,
+                                   pulled_b, side, decision, obs_start, theta, p_c)
             else:  # CHECK
                 check(i, t, h, obs, obs_start, side, decision, ri, dec_step, dec_val, dec_cap)
                 fsm[i] = RW
@@ -500,11 +502,12 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
 @njit(parallel=True, cache=True)
 def simulate_batch(white, x0, y0, th0, run_keys, ci, cf, phys, dims, layout, correct,
                    out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
-                   ser_cov, ser_read, msg_log, msg_count, out_covered):
-    """prange over runs b: simulate_run on row b of every array (leading batch axis)."""
+                   ser_cov, ser_read, msg_log, msg_count, out_covered, rule, pi, pf):
+    """prange over runs b: simulate_run on row b of every array (leading batch axis); one strategy (`rule`) per
+    batch, its parameters pi[b], pf[b] per run."""
     for b in prange(white.shape[0]):
         out_covered[b] = simulate_run(
             white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims, layout, correct[b],
             out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
-            ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1],
+            ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1], rule, pi[b], pf[b],
         )

@@ -20,6 +20,11 @@ through three channels, and each is made exact:
   there only to record it); covered tiles come from each tile's first observation step, the beliefs
   from `betainc_many` at the end. Recorded readings need everyone's pose: then every robot waits at
   the sample step and the sample is taken when all are there.
+- Strategies (abm.strategies.interface): their hooks run at the robot's own steps. A timed strategy's
+  events are events of the robot's clock (timer_next bounds every closed-form stretch); a robot's timer
+  and its PULL at step t wait until every message deliverable by t has been received. A strategy that
+  hears each message gets them at absorption, in (delivery step, sender, sequence) order, once every
+  robot's clock has reached their delivery step (so its state is the one of that step).
 
 The scheduler always resumes the robot with the lowest clock (lowest index on ties), which can
 always execute its next step, so the run makes progress. Large swarms (dims[D_CELL_MIN] robots on)
@@ -27,7 +32,7 @@ keep the clocks in a heap (abm.schedule) and the current positions in a cell lis
 clock stays within CELLS_HISTORY steps of the lowest, so the robots that can matter to a robot's run
 are those near it, and a step costs the same at any swarm size. Results are bit-identical to the
 stepped kernel (tests/test_kernels.py); the time-stepped kernel remains the reference. Message logs
-and strategies with timed events of their own run on `kernel.simulate_run`'s synchronous event mode.
+run on `kernel.simulate_run`'s synchronous event mode.
 """
 
 from __future__ import annotations
@@ -51,19 +56,22 @@ from abm.kernel import (
     CI_FEEDBACK,
     CI_H,
     CI_S,
-    CI_STRATEGY,
     CI_TAU,
     D_CELL_MIN,
     D_CHUNKS,
     D_DEC_CAP,
+    D_EACH,
     D_LATENCY,
     D_MSG_CAP,
     D_N,
     D_PAUSE,
     D_READINGS,
+    D_RULE_FLOATS,
+    D_RULE_INTS,
     D_SERIES_EVERY,
     D_STEPS,
     D_TILES,
+    D_TIMED,
     D_TURN_MAX,
     OBS,
     P_COMM_RANGE,
@@ -107,7 +115,7 @@ from abm import cells as CL
 from abm import schedule as HEAP
 from abm.radio import absorb_sends, absorb_totals, bucket_send, deliveries_from_totals, inbox_at_pull
 from abm.sensing import exact_reading_mm, noisy_reading_mm
-from abm.strategies import hooks as SH
+from abm.strategies.interface import NEVER, NO_MESSAGE
 
 CELLS_HISTORY = 128  # history_length with a cell list
 NON_NEGATIVE = 0x7FFFFFFFFFFFFFFF  # an index & this is known non-negative: no wraparound where it indexes
@@ -347,8 +355,9 @@ def covered_series(first_obs, every, no_obs, ser_cov):
 @njit(cache=True)
 def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correct,
                        out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
-                       ser_cov, ser_read, msg_log, msg_count, hx, hy, b_sender, b_seq, b_val):
-    """One run (no message log); same outputs as `kernel.simulate_run`.
+                       ser_cov, ser_read, msg_log, msg_count, hx, hy, b_sender, b_seq, b_val, rule, pi, pf):
+    """One run (no message log); same outputs as `kernel.simulate_run` (`rule`, pi, pf: the strategy's hooks and
+    packed parameters).
     hx, hy [n, h_len] and b_sender, b_seq, b_val [h_len, n] (h_len = history_length) are scratch (`workspace`):
     their contents on entry do not matter (nothing is read before this run writes it)."""
     n = dims[D_N]
@@ -363,8 +372,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     tau = ci[CI_TAU]
     s_max = ci[CI_S]
     h = ci[CI_H]
-    feedback = ci[CI_FEEDBACK] != 0
-    sid = ci[CI_STRATEGY]
+    feedback = ci[CI_FEEDBACK]
     d_mm = cf[CF_D_MM]
     p_c = cf[CF_P_C]
     theta = cf[CF_THETA]
@@ -457,6 +465,20 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
         walk_key[i] = rng.stream_key(run_key, rng.PURPOSE_WALK, i)
         drop_key[i] = rng.stream_key(run_key, rng.PURPOSE_DROP, i)
         flip_key[i] = rng.stream_key(run_key, rng.PURPOSE_COLOUR, i)
+    # the strategy: its state, stream keys and (timed strategies) next timed step per robot
+    timed = dims[D_TIMED] != 0
+    each = dims[D_EACH] != 0  # each delivered message to its receive hook (else inbox counts)
+    strat_key = np.empty(n, np.uint64)
+    for i in range(n):
+        strat_key[i] = rng.stream_key(run_key, rng.PURPOSE_STRATEGY, i)
+    rsi = np.zeros((n, max(1, dims[D_RULE_INTS])), np.int64)  # (its si, sf)
+    rsf = np.zeros((n, max(1, dims[D_RULE_FLOATS])))
+    strat_next = np.full(n, NEVER, np.int64)
+    rule.init(n, strat_key, rsi, rsf, pi, pf, decision, ri, dec_step, dec_val, strat_next)
+    # a hearing strategy's messages are absorbed once every clock is at their delivery step: a_lag steps later
+    # than the inboxes' (whose deliveries may wait in `pend`)
+    a_lag = latency - 1 if each else 0
+    order = np.zeros(b_sender.shape[1], np.int64)  # a step's sends in sender order (radio.absorb_sends)
 
     # clocks, pose history (start-of-step positions) and per-step send buckets
     use_cells = n >= dims[D_CELL_MIN]
@@ -526,7 +548,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     pend = np.full((n if latency > 1 else 0, l_ring, 3), -1, np.int64)
     # the paper's radio: running totals instead of n - 1 inbox updates per message (radio.absorb_sends)
     tot = np.zeros(3, np.int64)
-    totals = comm_range == math.inf and drop_p == 0.0 and latency == 1
+    totals = comm_range == math.inf and drop_p == 0.0 and latency == 1 and not each
     own = np.zeros((n if totals else 0, 5), np.int64)
 
     while True:
@@ -541,20 +563,22 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
         j &= NON_NEGATIVE  # (non-negative, as _candidate's: no wraparound at robot j's many array accesses)
         c_min = clock[j]
         # sends of steps every robot has passed enter the inboxes
-        if absorbed < c_min:
+        upto = c_min - a_lag
+        if absorbed < upto:
             pending = False  # most steps send nothing: no call (its fourteen array arguments are reference-counted)
-            for q in range(absorbed, c_min):
+            for q in range(absorbed, upto):
                 if b_cnt[q & hmask] > 0:
                     pending = True
                     break
             if pending and totals:
-                absorbed = absorb_totals(absorbed, c_min, n_steps, hmask, b_cnt, b_sender, b_val, tot, own)
+                absorbed = absorb_totals(absorbed, upto, n_steps, hmask, b_cnt, b_sender, b_val, tot, own)
             elif pending:
-                absorbed = absorb_sends(absorbed, c_min, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key,
+                absorbed = absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key,
                                         drop_p, inbox_white, inbox_n, ri, latency, comm_range, clock, xs, ys, hx, hy,
-                                        cell_w, n_cells, c_head, c_nxt, slack_m, rcv, pend, tot, own)
+                                        cell_w, n_cells, c_head, c_nxt, slack_m, rcv, pend, tot, own, each, rule.receive,
+                                        strat_key, rsi, rsf, pi, pf, order)
             else:
-                absorbed = c_min
+                absorbed = upto
         if barrier and rec < n_rec and c_min == rec * every:
             for i in range(n):  # every robot waits at the sample step: all clocks are c_min
                 n_pairs = _sample(i, rec, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs, pair_of,
@@ -576,7 +600,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             for i in range(n):
                 if i != j and clock[i] < others_min:
                     others_min = clock[i]
-        limit0 = min(n_steps, c_min + h_len - 1)  # history and send buckets stay valid
+        limit0 = min(n_steps, c_min + h_len - 1 - a_lag)  # history and send buckets stay valid until absorbed
         limit = limit0
         if barrier and rec < n_rec:
             limit = min(limit, rec * every)
@@ -605,12 +629,13 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 limit = min(limit0, nxt_s[j])
             if t >= limit:
                 break
+            lim = min(limit, strat_next[j])  # closed-form stretches end before robot j's next timed event
             st = fsm[j]
             # the observation cycle in one go: the PAUSE steps (wheels stopped), OBS and SEND touch no sensor
             # and no other robot; the PULL after them waits for the others
             if st == PAUSE:
                 n_cyc = pause_ctr[j] + 3
-                if t + n_cyc <= limit:
+                if t + n_cyc <= lim:
                     if cmd[j] != STOP:
                         cmd[j] = STOP
                         seg_x[j] = xs[j]
@@ -627,8 +652,10 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                                        obs, last_colour, sampled)
                     if per_robot:  # (the OBS step of the cycle)
                         _first_obs(first_obs, tile_of(xs[j], ys[j], tile_m, n_tiles), t + n_cyc - 2)
-                    value = SH.message_value(sid, decision[j], last_colour[j], feedback)
-                    if value != SH.NO_MESSAGE:
+                    rule.observe(j, t + n_cyc - 2, last_colour[j], strat_key, rsi, rsf, pi, pf, decision)
+                    value = rule.message(j, t + n_cyc - 1, last_colour[j], feedback, strat_key, rsi, rsf, pi, pf,
+                                         decision)
+                    if value != NO_MESSAGE:
                         bucket_send((t + n_cyc - 1) & hmask, j, value, ri, b_cnt, b_sender, b_seq, b_val)
                     fsm[j] = PULL
                     ca_run[j] = 0
@@ -692,7 +719,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                         moving = False
                     else:
                         k = _centre_limit(k, xs[j], ys[j], sdx, sdy, size_m, radius_m, eps)
-                k = min(k, limit - t)
+                k = min(k, lim - t)
                 if k > 0:
                     if t + k > alone_until:  # else no robot can come within reach of the window
                         for q in range(m_cand):
@@ -754,7 +781,7 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     seg_dx[j] = sdx
                     seg_dy[j] = sdy
                     seg_k[j] = 0
-            k = min(k, limit - t)
+            k = min(k, lim - t)
             if k > 0 or trig:
                 if k > 0:
                     if st == RW:
@@ -866,10 +893,12 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                                 fsm[i] == RW and cmd[i] == FORWARD and fwd[i] > 0 and phase[i] != 0)):
                             touching = False
                 if touching:
-                    k, m_cl = static_cluster_steps(j, t, limit, clock, xs, ys, cos_th, sin_th, fsm, cmd, fwd, phase,
+                    k, m_cl = static_cluster_steps(j, t, lim, clock, xs, ys, cos_th, sin_th, fsm, cmd, fwd, phase,
                                                    pause_ctr, tau, seg_x, seg_y, seg_dx, seg_dy, seg_k, hx, hy, hmask,
                                                    noise_key, layout, size_m, radius_m, step_m, range_mm, noise_mm,
                                                    d_mm, band_mm, r_rw, members, mx_cl, my_cl, cand, use_cells, m_cand, r_member)
+                    for q in range(m_cl):  # no member's timed event inside the window either
+                        k = min(k, strat_next[members[q]] - t)
                     if k > 0:
                         for q in range(m_cl):
                             i = members[q]
@@ -891,15 +920,16 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                         continue
 
             # one step t of robot j: may it go, and which robots can it sense or touch?
-            if st == PULL and others_min < t - latency + 1:
+            due = timed and t >= strat_next[j]  # robot j's timed event at step t
+            if (st == PULL or due) and others_min < t - latency + 1 + a_lag:
                 break  # a robot has not sent all it may send before t - latency + 1 (deliverable by t)
-            if st == PULL and not totals and absorbed < min(t, others_min):
+            if (st == PULL or due) and not totals and absorbed < min(t, others_min) - a_lag:
                 waiting = False
-                for q in range(absorbed, min(t, others_min)):
+                for q in range(absorbed, min(t, others_min) - a_lag):
                     waiting = waiting or b_cnt[q & hmask] > 0
                 if waiting:
                     break  # sends deliverable by t to absorb first: the next round starts with them (one call site)
-                absorbed = min(t, others_min)
+                absorbed = min(t, others_min) - a_lag
             if st == RW:
                 reach = r_rw
             elif st == CA:
@@ -971,6 +1001,12 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             first = False
             hxf[uint64(j) * uh + uint64(t & hmask)] = xs[j]
             hyf[uint64(j) * uh + uint64(t & hmask)] = ys[j]
+            if due:  # (the step goes ahead now: its timed event first, as in the stepped kernel)
+                value = rule.timer(j, t, strat_key, rsi, rsf, pi, pf, decision, ri, dec_step, dec_val, strat_next)
+                if strat_next[j] <= t:
+                    strat_next[j] = t + 1
+                if value != NO_MESSAGE:
+                    bucket_send(t & hmask, j, value, ri, b_cnt, b_sender, b_seq, b_val)
 
             ri[j, R_STEPPED] += 1
             if st == CA:
@@ -1019,10 +1055,11 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                                    last_colour, sampled)
                 if per_robot:
                     _first_obs(first_obs, tile_of(xs[j], ys[j], tile_m, n_tiles), t)
+                rule.observe(j, t, last_colour[j], strat_key, rsi, rsf, pi, pf, decision)
                 fsm[j] = SEND
             elif st == SEND:
-                value = SH.message_value(sid, decision[j], last_colour[j], feedback)
-                if value != SH.NO_MESSAGE:
+                value = rule.message(j, t, last_colour[j], feedback, strat_key, rsi, rsf, pi, pf, decision)
+                if value != NO_MESSAGE:
                     bucket_send(t & hmask, j, value, ri, b_cnt, b_sender, b_seq, b_val)
                 fsm[j] = PULL
             elif st == PULL:
@@ -1032,8 +1069,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                     absorbed = absorb_totals(absorbed, min(t, others_min), n_steps, hmask, b_cnt, b_sender, b_val, tot,
                                              own)
                 inbox_at_pull(j, t, inbox_white, inbox_n, pend, tot, own)
-                fsm[j] = SH.pull(sid, j, alpha, beta, inbox_white, inbox_n, ri, R_CONSUMED, pulled_a, pulled_b, side,
-                                 decision, obs_start, theta, p_c)
+                fsm[j] = rule.pull(j, t, strat_key, rsi, rsf, pi, pf, alpha, beta, inbox_white, inbox_n, ri, pulled_a,
+                                   pulled_b, side, decision, obs_start, theta, p_c)
                 pair_of[j] = -1
             else:  # CHECK
                 check(j, t, h, obs, obs_start, side, decision, ri, dec_step, dec_val, dec_cap)
@@ -1087,6 +1124,11 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             HEAP.sink(j, n, clock, heap, hpos)
             CL.move(j, xs[j], ys[j], cell_w, n_cells, c_head, c_nxt, c_prv, c_of)
 
+    if absorbed < n_steps:  # (a hearing strategy with latency > 1: the last sends, delivered after the end)
+        absorbed = absorb_sends(absorbed, n_steps, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key, drop_p,
+                                inbox_white, inbox_n, ri, latency, comm_range, clock, xs, ys, hx, hy, cell_w, n_cells,
+                                c_head, c_nxt, slack_m, rcv, pend, tot, own, each, rule.receive, strat_key, rsi, rsf, pi,
+                                pf, order)
     if per_robot:
         for i in range(n):  # the samples at the last step (every clock is n_steps)
             while nxt_s[i] <= clock[i]:
@@ -1107,41 +1149,44 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
 
 
 @njit(cache=True)
-def workspace(n_chunks, n, cells):
+def workspace(n_chunks, n, cells, sends_per_step=1):
     """Per-chunk scratch of `simulate_run_async` (pose history rings and send buckets: h_len x n each, 5 KB per
     robot with a cell list), allocated once per batch: allocated per run, their fresh pages cost more than a
     short run of a small swarm (20 robots x 20 s: 34 instead of 11 ns per robot-step, measured)."""
     h_len = history_length(n, cells)
-    return (np.empty((n_chunks, n, h_len)), np.empty((n_chunks, n, h_len)), np.empty((n_chunks, h_len, n), np.int64),
-            np.empty((n_chunks, h_len, n), np.int64), np.empty((n_chunks, h_len, n), np.int64))
+    w = n * sends_per_step  # send-bucket entries per step: a SEND and (timed strategies) a timed broadcast per robot
+    return (np.empty((n_chunks, n, h_len)), np.empty((n_chunks, n, h_len)), np.empty((n_chunks, h_len, w), np.int64),
+            np.empty((n_chunks, h_len, w), np.int64), np.empty((n_chunks, h_len, w), np.int64))
 
 
 @njit(parallel=True, cache=True)
 def simulate_batch(white, x0, y0, th0, run_keys, ci, cf, phys, dims, layout, correct,
                    out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
-                   ser_cov, ser_read, msg_log, msg_count, out_covered):
-    """prange over runs: the asynchronous kernel (any swarm size, radio range, drops and latency >= 1), else
-    (message logs, strategies with timed events of their own) `kernel.simulate_run` in its synchronous event
-    mode. The runs are dealt to dims[D_CHUNKS] chunks (the threads; run b to chunk b % chunks), each with its
+                   ser_cov, ser_read, msg_log, msg_count, out_covered, rule, pi, pf):
+    """prange over runs: the asynchronous kernel (any swarm size, radio range, drops and latency >= 1, every
+    strategy), else (message logs) `kernel.simulate_run` in its synchronous event mode. One strategy (`rule`)
+    per batch, its parameters pi[b], pf[b] per run. The runs are dealt to dims[D_CHUNKS] chunks (the threads; run b to chunk b % chunks), each with its
     own `workspace`; every run's result depends on its inputs only."""
-    use_async = dims[D_LATENCY] >= 1 and dims[D_MSG_CAP] == 0
+    # (a hearing strategy absorbs latency - 1 steps late, so its radio latency must stay well inside the history)
+    use_async = dims[D_LATENCY] >= 1 and dims[D_MSG_CAP] == 0 and (
+        dims[D_EACH] == 0 or 2 * dims[D_LATENCY] < history_length(dims[D_N], dims[D_N] >= dims[D_CELL_MIN]))
     n = dims[D_N]
     n_runs = white.shape[0]
     n_chunks = max(1, min(dims[D_CHUNKS], n_runs))
     ws_hx, ws_hy, ws_bs, ws_bq, ws_bv = workspace(n_chunks if use_async else 1, n if use_async else 1,
-                                                  n >= dims[D_CELL_MIN])
+                                                  n >= dims[D_CELL_MIN], 2 if dims[D_TIMED] != 0 else 1)
     for c in prange(n_chunks):
         for b in range(c, n_runs, n_chunks):
-            if use_async and ci[b, CI_STRATEGY] < SH.FIRST_TIMED:  # timed strategies: the synchronous mode
+            if use_async:
                 out_covered[b] = simulate_run_async(
                     white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims, layout, correct[b],
                     out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
                     ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1],
-                    ws_hx[c], ws_hy[c], ws_bs[c], ws_bq[c], ws_bv[c],
+                    ws_hx[c], ws_hy[c], ws_bs[c], ws_bq[c], ws_bv[c], rule, pi[b], pf[b],
                 )
             else:
                 out_covered[b] = simulate_run(
                     white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims, layout, correct[b],
                     out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
-                    ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1],
+                    ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1], rule, pi[b], pf[b],
                 )

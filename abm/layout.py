@@ -14,15 +14,17 @@ P_SIZE, P_RADIUS, P_STEP, P_DTHETA, P_RANGE_MM, P_NOISE_MM, P_TILE, P_COMM_RANGE
 N_PHYS = 11
 # dims: int64 scenario constants
 (D_N, D_TILES, D_STEPS, D_TURN_MAX, D_PAUSE, D_LATENCY, D_SERIES_EVERY, D_DEC_CAP, D_MSG_CAP, D_READINGS,
- D_EVENTS, D_CELL_MIN, D_CHUNKS, D_QUEUE_START) = range(14)
-N_DIMS = 14  # D_CHUNKS: the threads a batch runs on (the event kernel's workspaces: kernel_async.simulate_batch)
+ D_EVENTS, D_CELL_MIN, D_CHUNKS, D_QUEUE_START, D_TIMED, D_EACH, D_RULE_INTS, D_RULE_FLOATS) = range(18)
+N_DIMS = 18  # D_CHUNKS: the threads a batch runs on (the event kernel's workspaces: kernel_async.simulate_batch)
+# D_TIMED, D_EACH, D_RULE_INTS, D_RULE_FLOATS: the batch's strategy as declared (abm.strategies.base.Strategy):
+# timed, messages == "each", and its numbers of int and float state slots per robot
 QUEUE_START = 1 << 16  # D_QUEUE_START default: initial event-ring slots (abm.radio.grown_queue doubles them)
 CELL_MIN_ROBOTS = 32  # swarms this large find neighbours through a cell list (D_CELL_MIN)
-# per-run controller parameters
-CI_TAU, CI_S, CI_H, CI_FEEDBACK, CI_STRATEGY, CI_S0, CI_S1 = range(7)
-N_CI = 7  # CI_STRATEGY: the run's decision strategy (abm.strategies.hooks ids); CI_S0, CI_S1: its integers
-CF_D_MM, CF_ALPHA0, CF_BETA0, CF_P_C, CF_THETA, CF_S0, CF_S1 = range(7)
-N_CF = 7  # CF_S0, CF_S1: the strategy's real parameters (abm.strategies.hooks says which)
+# per-run controller parameters (the world's; a strategy's own parameters travel packed: Strategy.pack)
+CI_TAU, CI_S, CI_H, CI_FEEDBACK = range(4)
+N_CI = 4
+CF_D_MM, CF_ALPHA0, CF_BETA0, CF_P_C, CF_THETA = range(5)
+N_CF = 5
 # per-robot integer outputs
 (R_FINAL, R_FIRST, R_N_DEC, R_N_OBS, R_SENT, R_DELIVERED, R_DROPPED, R_CONSUMED, R_CA_STEPS,
  R_CA_LONGEST, R_FIRST_STEP, R_LAST_STEP, R_STEPPED) = range(13)

@@ -13,9 +13,12 @@ import hashlib
 import os
 from pathlib import Path
 
-KERNEL_MODULES = ("layout.py", "rng.py", "betainc.py", "sensing.py", "controller.py", "strategies/hooks.py", "fsm.py",
-                  "motion.py", "skip.py", "cells.py", "schedule.py", "radio.py", "kernel.py", "kernel_async.py",
-                  "series_curves.py")
+# The strategies' interface (hook signatures and shared helpers) and the opinion rules' shared machinery key the
+# cache too; a strategy module's own hooks do not: numba recompiles a module's functions when that file changes,
+# and the kernels take the hooks as first-class functions (a new or edited rule recompiles no kernel).
+KERNEL_MODULES = ("layout.py", "rng.py", "betainc.py", "sensing.py", "controller.py", "strategies/interface.py",
+                  "strategies/opinion.py", "fsm.py", "motion.py", "skip.py", "cells.py", "schedule.py", "radio.py",
+                  "kernel.py", "kernel_async.py", "series_curves.py")
 
 
 def source_hash(package_dir: Path) -> str:

@@ -129,15 +129,17 @@ def absorb_totals(absorbed, upto, n_steps, hmask, b_cnt, b_sender, b_val, tot, o
 @njit(cache=True, _nrt=False)
 def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_val, drop_key, drop_p,
                  inbox_white, inbox_n, ri, latency, comm_range, clock, xs, ys, hx, hy, cell_w, n_cells, c_head,
-                 c_nxt, slack_m, rcv, pend, tot, own):
+                 c_nxt, slack_m, rcv, pend, tot, own, each, receive, key, si, sf, pi, pf, order):
     """Sends of steps absorbed .. upto - 1 (complete: every robot is past them) reach every other robot
     in range at send time (positions from the pose histories hx, hy), with their counter-based drops,
     exactly as `broadcast` enqueues them; receivers out of range count as dropped, as there. A finite
     range with a cell list (c_head non-empty) looks only at the cells within range + slack_m of the sender
     (slack_m: how far a robot may now be from where it stood at any step still in the history, plus how
     far the running robot may be from the cell it is listed in); the paper's radio (own non-empty) adds
-    to the running totals. Returns the new
-    `absorbed`."""
+    to the running totals. A rule that hears each message (`each`: its `receive` hook, with its state key, si,
+    sf, pi, pf) gets them in the order of SPEC 5, (delivery step, sender, sequence): a step's sends sorted by
+    sender into `order` (a robot's own sends of one step are in sequence already); the kernel absorbs a step
+    only once every robot's clock is at its delivery step. Returns the new `absorbed`."""
     comm_r2 = comm_range * comm_range
     local = comm_range < math.inf
     cells = local and c_head.shape[0] > 0
@@ -146,7 +148,19 @@ def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_va
     while absorbed < upto:
         s = absorbed
         slot = s & hmask
-        for e in range(b_cnt[slot]):
+        n_e = b_cnt[slot]
+        for e in range(n_e):
+            order[e] = e
+        if each:  # insertion sort by sender, stable (so each sender's sends stay in sequence)
+            for e in range(1, n_e):
+                v = order[e]
+                q = e - 1
+                while q >= 0 and b_sender[slot, order[q]] > b_sender[slot, v]:
+                    order[q + 1] = order[q]
+                    q -= 1
+                order[q + 1] = v
+        for ee in range(n_e):
+            e = order[ee]
             snd = b_sender[slot, e]
             seq = b_seq[slot, e]
             val = b_val[slot, e]
@@ -169,7 +183,13 @@ def absorb_sends(absorbed, upto, n, n_steps, hmask, b_cnt, b_sender, b_seq, b_va
                 if drop_p > 0.0 and rng.uniform01(rng.mix(rng.mix(drop_key[snd], uint64(seq)), uint64(k))) < drop_p:
                     ri[snd, R_DROPPED] += 1
                     continue
-                _deliver(k, val, s, latency, n_steps, clock, inbox_white, inbox_n, ri, pend)
+                if each:
+                    d = s + latency
+                    if d <= n_steps - 1:
+                        ri[k, R_DELIVERED] += 1
+                        receive(k, d, snd, s, val, key, si, sf, pi, pf, ri)
+                else:
+                    _deliver(k, val, s, latency, n_steps, clock, inbox_white, inbox_n, ri, pend)
             ri[snd, R_DROPPED] += n - 1 - reached
         b_cnt[slot] = 0
         absorbed += 1

@@ -32,6 +32,20 @@ def swarm_metrics(final, n_dec, first_step, last_step, correct, dt_s):
     return all_right, consensus, first_s, n_dec.sum(axis=1).astype(np.int64)
 
 
+def _strategy_params(ctrls) -> list[str]:
+    """Each run's strategy parameters as JSON (runs.strategy_params), made once per distinct controller."""
+    from abm import strategies
+
+    memo: dict[int, str] = {}
+    out = []
+    for c in ctrls:
+        v = memo.get(id(c))
+        if v is None:
+            v = memo[id(c)] = strategies.get(c.strategy).params_json(c)
+        out.append(v)
+    return out
+
+
 def result_tables(res: BatchResult, *, run_ids: Sequence[str], config_hashes: Sequence[str], campaign: str,
                   group: str | None = None, wall_s: float = float("nan")) -> dict[str, pl.DataFrame]:
     sc = res.scenario
@@ -80,6 +94,7 @@ def result_tables(res: BatchResult, *, run_ids: Sequence[str], config_hashes: Se
         "consensus_s": pl.Series(consensus).fill_nan(None),
         "first_decision_s": pl.Series(first_s).fill_nan(None),
         "n_decisions": n_decisions,
+        "strategy_params": _strategy_params(ctrls),
     })
     ids = pl.Series("run_id", list(run_ids), dtype=pl.String)
     rid = ids.gather(np.repeat(np.arange(b), n))  # gathered in polars: no Python string per row

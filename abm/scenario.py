@@ -201,8 +201,9 @@ def initial_poses(sc: Scenario, seed: int) -> tuple[np.ndarray, np.ndarray, np.n
 
 
 def controller_arrays(controllers: list[ControllerConfig], dt_s: float = 0.008) -> tuple[np.ndarray, np.ndarray]:
+    """The world's controller parameters per run (abm.layout CI_*, CF_*); a strategy's own travel packed
+    (`strategy_arrays`)."""
     from abm import kernel as K
-    from abm import strategies
 
     ci = np.zeros((len(controllers), K.N_CI), np.int64)
     cf = np.zeros((len(controllers), K.N_CF))
@@ -211,14 +212,22 @@ def controller_arrays(controllers: list[ControllerConfig], dt_s: float = 0.008) 
         ci[b, K.CI_S] = int(c.s)
         ci[b, K.CI_H] = int(c.h)
         ci[b, K.CI_FEEDBACK] = int(bool(c.feedback))
-        ci[b, K.CI_STRATEGY] = strategies.get(c.strategy).sid
-        ci[b, K.CI_S0] = int(c.broadcast_every_steps)
-        ci[b, K.CI_S1] = int(c.majority_g)
-        cf[b, K.CF_S0] = c.explore_mean_s / dt_s
-        cf[b, K.CF_S1] = c.dissemination_g_s / dt_s
         cf[b, K.CF_D_MM] = c.d_mm
         cf[b, K.CF_ALPHA0] = c.alpha0
         cf[b, K.CF_BETA0] = c.beta0
         cf[b, K.CF_P_C] = c.p_c
         cf[b, K.CF_THETA] = c.theta
     return ci, cf
+
+
+def strategy_arrays(strategy, controllers: list[ControllerConfig], dt_s: float = 0.008) -> tuple[np.ndarray, np.ndarray]:
+    """pi [B, n_int], pf [B, n_float]: each run's strategy parameters packed by its declaration (Strategy.pack)."""
+    packed = [strategy.pack(c, dt_s) for c in controllers]
+    n_i = sum(p.kind is int for p in strategy.params)
+    n_f = len(strategy.params) - n_i
+    pi = np.zeros((len(controllers), max(1, n_i)), np.int64)
+    pf = np.zeros((len(controllers), max(1, n_f)))
+    for b, (a, f) in enumerate(packed):
+        pi[b, :len(a)] = a
+        pf[b, :len(f)] = f
+    return pi, pf

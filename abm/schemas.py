@@ -22,6 +22,12 @@ them (so in every older part: those were all chiu2023 searches). A strategy with
 parameter adds its column here the same way (tests/test_pso_space.py checks that every searchable
 parameter has one). `pso.strategy` (version 4, default chiu2023: the only strategy older versions
 could optimize) names the strategy an optimization searched.
+
+Version 5 (issue 26): strategies are plug-ins, so no strategy may need a column of its own. `runs.strategy_params`
+holds every declared parameter of the run's strategy with its value (JSON, keys sorted; null in older parts,
+which did not record it: their strategy's parameters are the controller columns and config_hash). In `pso` and
+`validation`, `strategy_params` holds the searched parameters that have no typed column above (JSON; null where
+there are none): a plug-in's searchable parameters need no schema change.
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ from typing import Any
 
 import pyarrow as pa
 
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 
 # Parquet key-value metadata of every part written since version 2.
 META_SCHEMA_VERSION = b"abm.schema_version"
@@ -81,6 +87,7 @@ TABLES: dict[str, list[Column]] = {
         Column("consensus_s", _F64, added_in=3),  # from then on every robot right; null: never
         Column("first_decision_s", _F64, added_in=3),  # the swarm's first decision; null: none
         Column("n_decisions", _I64, added_in=3),  # decision changes of all robots (first decisions included)
+        Column("strategy_params", _STR, added_in=5),  # issue 26: the strategy's parameters by name (JSON)
     ],
     "robots": _cols(1, ("run_id", _STR), ("robot", _I32), ("final_decision", _I8), ("first_decision", _I8),
                     ("n_decisions", _I64), ("first_decision_s", _F64), ("last_decision_s", _F64),
@@ -98,13 +105,15 @@ TABLES: dict[str, list[Column]] = {
                ("pbest_fitness", _F64), ("gbest_fitness", _F64)),
         # issue 16: the strategy searched, and its searchable parameters (null where not searched)
         Column("strategy", _STR, added_in=4, default="chiu2023"),
-        *_cols(4, ("p_c", _F64), ("explore_mean_s", _F64), ("dissemination_g_s", _F64))],
+        *_cols(4, ("p_c", _F64), ("explore_mean_s", _F64), ("dissemination_g_s", _F64)),
+        Column("strategy_params", _STR, added_in=5)],  # issue 26: searched parameters without a column (JSON)
     "pso_evals": _cols(1, ("optimization_id", _STR), ("iteration", _I32), ("particle", _I32),
                        ("kind", _STR), ("seed", _I64), ("fitness", _F64)),
     "validation": [
         *_cols(1, ("optimization_id", _STR), ("candidate", _STR), ("tau", _F64), ("s", _F64),
                ("d_mm", _F64), ("h", _F64), ("seed", _I64), ("fitness", _F64)),
-        *_cols(4, ("p_c", _F64), ("explore_mean_s", _F64), ("dissemination_g_s", _F64))],  # issue 16, as in pso
+        *_cols(4, ("p_c", _F64), ("explore_mean_s", _F64), ("dissemination_g_s", _F64)),  # issue 16, as in pso
+        Column("strategy_params", _STR, added_in=5)],  # issue 26, as in pso
 }
 
 # Tables whose rows belong to a run: a part of them counts only once its batch's `runs` part exists.

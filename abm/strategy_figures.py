@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import polars as pl
 
 from abm.atomic import atomic_path
@@ -26,9 +27,10 @@ def speed_accuracy(df: pl.DataFrame):
         for r in ok.iter_rows(named=True):
             ax.annotate(f"{r['fill_ratio']:.2f}", (r["exit_prob"], r["consensus_s_median"]), fontsize=7,
                         xytext=(3, 3), textcoords="offset points", color=line.get_color())
-        ax2.errorbar(g["fill_ratio"], g["exit_prob"],
-                     yerr=[(g["exit_prob"] - g["exit_prob_lo"]).to_list(), (g["exit_prob_hi"] - g["exit_prob"]).to_list()],
-                     fmt="o-", capsize=3, label=label, color=line.get_color())
+        p = g["exit_prob"].to_numpy()  # (error bars never below 0: an interval of a few seeds may be a point)
+        below = np.maximum(np.nan_to_num(p - g["exit_prob_lo"].to_numpy()), 0.0)
+        above = np.maximum(np.nan_to_num(g["exit_prob_hi"].to_numpy() - p), 0.0)
+        ax2.errorbar(g["fill_ratio"], p, yerr=[below, above], fmt="o-", capsize=3, label=label, color=line.get_color())
     ax.set_xlabel("exit probability (every robot right at the end)")
     ax.set_ylabel("median consensus time (s), runs that reach it")
     ax.set_yscale("log")

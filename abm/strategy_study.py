@@ -36,7 +36,8 @@ def wilson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
     p = k / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # the interval always holds p: at k = 0 (k = n) centre - half (centre + half) is 0 (1) only up to rounding
+    return min(p, max(0.0, centre - half)), max(p, min(1.0, centre + half))
 
 
 def _median_ci(x: np.ndarray, rng: np.random.Generator, n_boot: int) -> tuple[float, float]:

@@ -71,19 +71,13 @@ def check_controller(c: ControllerConfig, robot: RobotConfig, prefix: str = "con
         raise ConfigError(f"{prefix}.feedback", c.feedback, "must be true (u+) or false (u-)")
     _num(f"{prefix}.turn_steps_max", c.turn_steps_max, 1, integer=True)
     _num(f"{prefix}.pause_steps", c.pause_steps, 0, integer=True)
-    _num(f"{prefix}.explore_mean_s", c.explore_mean_s, 0, lo_open=True)
-    _num(f"{prefix}.dissemination_g_s", c.dissemination_g_s, 0)
-    _num(f"{prefix}.broadcast_every_steps", c.broadcast_every_steps, 1, integer=True)
-    from abm.strategies.hooks import MAX_G
-
-    _num(f"{prefix}.majority_g", c.majority_g, 1, MAX_G, integer=True)
     from abm import strategies
 
-    if not isinstance(c.strategy, str) or c.strategy not in strategies.REGISTRY:
+    if not isinstance(c.strategy, str) or c.strategy not in strategies.names():
         raise ConfigError(f"{prefix}.strategy", c.strategy, f"must be one of {strategies.names()}")
-    for key, value in strategies.get(c.strategy).fixed.items():
-        if getattr(c, key) != value:
-            raise ConfigError(f"{prefix}.{key}", getattr(c, key), f"must be {value!r} with strategy {c.strategy}")
+    if not isinstance(c.params, dict):
+        raise ConfigError(f"{prefix}.params", c.params, "must be a mapping of the strategy's parameters")
+    strategies.get(c.strategy).check(c, prefix)  # its declared parameters, bounds and fixed values
 
 
 def check_comms(c: CommsConfig) -> None:

@@ -6,6 +6,8 @@ history tables, config hashes, and a checkpoint written by that code resumes to 
 
 from __future__ import annotations
 
+import json
+
 import hashlib
 import shutil
 from pathlib import Path
@@ -66,13 +68,16 @@ def test_chiu2023_space_is_the_papers_vector():
 
 
 def test_every_searchable_parameter_has_bounds_inside_its_range_and_a_store_column():
-    for strat in strategies.REGISTRY.values():
+    for name in strategies.names():
+        strat = strategies.get(name)
         for p in strat.params:
             if not p.searchable:
                 continue
             lo, hi = p.pso_bounds
             assert p.lo <= lo < hi <= p.hi, (strat.name, p.name)
             assert lo <= p.default <= hi, (strat.name, p.name)
+            if strat.source != "built-in":
+                continue  # a plug-in's searched parameters go into strategy_params (schema 5)
             assert p.name in history.PARAM_COLUMNS, (strat.name, p.name)
             for table in ("pso", "validation"):
                 assert schemas.columns(table)[p.name].type == pa.float64(), (table, p.name)
@@ -112,9 +117,13 @@ def test_history_rows_of_a_strategy_space_have_nulls_where_not_searched(tmp_path
     store.write(tmp_path, "validation", "c", val)
     summ = history.validation_summary(store.scan(tmp_path, "validation", "c").collect(), 1.1)
     assert summ.filter(pl.col("candidate") == "empirical").select(*sp.names).row(0) == sp.empirical
-    with pytest.raises(ValueError, match="no column"):
-        history.validation_table("o", ["x"], np.zeros((1, 4)), np.arange(2), np.zeros((1, 2)),
-                                 ("tau", "s", "d_mm", "majority_g"))
+    assert val["strategy_params"].null_count() == val.height  # every searched parameter has its own column
+    # a searched parameter without a column of its own (a plug-in's) is stored by name in strategy_params
+    val = history.validation_table("o", ["x"], np.array([[300.0, 600.0, 30.0, 5.0]]), np.arange(2), np.zeros((1, 2)),
+                                   ("tau", "s", "d_mm", "k"))
+    store.write(tmp_path, "validation", "d", val)
+    back = store.scan(tmp_path, "validation", "d").collect()
+    assert [json.loads(v) for v in back["strategy_params"]] == [{"k": 5.0}] * 2 and back["tau"].to_list() == [300.0] * 2
 
 
 def test_init_particle_null_is_the_empirical_one_and_empty_is_none():

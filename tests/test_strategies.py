@@ -20,7 +20,7 @@ from abm import kernel as K
 from abm.controller import SIDE_NONE
 from abm.engine import simulate
 from abm.scenario import Scenario
-from abm.strategies import hooks
+from abm.strategies import dmmd, interface, opinion
 from conftest import EMPIRICAL, OPT_U_MINUS, OPT_U_PLUS, make_cfg
 from reference import ReferenceRun, compare_with_kernel
 
@@ -60,6 +60,11 @@ def _by_cell(pins):
 
 
 # ---------------------------------------------------------------- rules on hand-made states
+KEY1 = np.array([np.uint64(12345)])
+NO_I, NO_F = np.zeros((1, 1), np.int64), np.zeros((1, 1))
+PI0, PF0 = np.zeros(1, np.int64), np.zeros(1)
+
+
 def _robot_arrays(decision, alpha, beta, inbox_white, inbox_n):
     return dict(alpha=np.array([alpha]), beta=np.array([beta]), inbox_white=np.array([inbox_white]),
                 inbox_n=np.array([inbox_n]), ri=np.zeros((1, K.N_RI), np.int64), pulled_a=np.zeros(1),
@@ -67,36 +72,42 @@ def _robot_arrays(decision, alpha, beta, inbox_white, inbox_n):
                 obs_start=np.zeros(1, np.int64))
 
 
-def _pull(sid, a):
-    return hooks.pull.py_func(sid, 0, a["alpha"], a["beta"], a["inbox_white"], a["inbox_n"], a["ri"], K.R_CONSUMED,
-                              a["pulled_a"], a["pulled_b"], a["side"], a["decision"], a["obs_start"], 0.5, 0.95)
+def _pull(name, a):
+    return strategies.get(name).hooks.pull(0, 0, KEY1, NO_I, NO_F, PI0, PF0, a["alpha"], a["beta"], a["inbox_white"],
+                                           a["inbox_n"], a["ri"], a["pulled_a"], a["pulled_b"], a["side"],
+                                           a["decision"], a["obs_start"], 0.5, 0.95)
 
 
 def test_ebert2020_never_revises_a_decision_chiu2023_does():
     # decided black (0), then 40 white messages: overwhelming evidence for white
-    for sid, expect in ((hooks.CHIU2023, K.CHECK), (hooks.EBERT2020, K.RW), (hooks.INDIVIDUAL, K.CHECK)):
+    for name, expect in (("chiu2023", K.CHECK), ("ebert2020", K.RW), ("individual", K.CHECK)):
         a = _robot_arrays(0, 3.0, 10.0, 40, 40)
-        assert _pull(sid, a) == expect
+        assert _pull(name, a) == expect
         assert a["alpha"][0] == 43.0 and a["beta"][0] == 10.0  # the inbox is consumed either way
         assert a["ri"][0, K.R_CONSUMED] == 40 and a["inbox_n"][0] == 0
     # an undecided ebert2020 robot decides like chiu2023: credible black
-    for sid in (hooks.CHIU2023, hooks.EBERT2020):
+    for name in ("chiu2023", "ebert2020"):
         a = _robot_arrays(-1, 1.0, 30.0, 0, 0)
-        assert _pull(sid, a) == K.CHECK and a["side"][0] == 0
+        assert _pull(name, a) == K.CHECK and a["side"][0] == 0
     # nothing credible: back to the walk, hysteresis start reset
     a = _robot_arrays(-1, 5.0, 5.0, 0, 0)
     a["obs_start"][0] = 7
-    assert _pull(hooks.EBERT2020, a) == K.RW and a["obs_start"][0] == 0
+    assert _pull("ebert2020", a) == K.RW and a["obs_start"][0] == 0
 
 
 def test_message_rules():
-    mv = hooks.message_value.py_func
-    assert mv(hooks.INDIVIDUAL, -1, 1, False) == hooks.NO_MESSAGE
-    assert mv(hooks.INDIVIDUAL, 0, 1, True) == hooks.NO_MESSAGE  # individual sends nothing, even decided
-    for sid in (hooks.CHIU2023, hooks.EBERT2020):
-        assert mv(sid, -1, 1, True) == 1  # undecided: its colour
-        assert mv(sid, 0, 1, True) == 0  # u+: its decision
-        assert mv(sid, 0, 1, False) == 1  # u-: its colour
+    def mv(name, decision, colour, feedback):
+        return strategies.get(name).hooks.message(0, 0, colour, int(feedback), KEY1, NO_I, NO_F, PI0, PF0,
+                                                  np.array([decision]))
+
+    assert mv("individual", -1, 1, False) == interface.NO_MESSAGE
+    assert mv("individual", 0, 1, True) == interface.NO_MESSAGE  # individual sends nothing, even decided
+    for name in ("chiu2023", "ebert2020"):
+        assert mv(name, -1, 1, True) == 1  # undecided: its colour
+        assert mv(name, 0, 1, True) == 0  # u+: its decision
+        assert mv(name, 0, 1, False) == 1  # u-: its colour
+    for name in ("dmvd", "dmmd", "dc"):  # they broadcast on their own timer
+        assert mv(name, 1, 1, False) == interface.NO_MESSAGE
 
 
 # ---------------------------------------------------------------- whole runs
@@ -154,9 +165,9 @@ def test_strategies_match_the_reference(ctrl, seed):
 
 # ---------------------------------------------------------------- registry, config, command line
 def test_every_strategy_has_a_preset_that_sets_its_defaults():
-    assert strategies.names() == sorted(p.stem for p in CONF.glob("*.yaml"))
-    assert len({s.sid for s in strategies.REGISTRY.values()}) == len(strategies.REGISTRY) == hooks.N_STRATEGY_IDS
-    for name, s in strategies.REGISTRY.items():
+    assert sorted(strategies.BUILT_IN) == sorted(p.stem for p in CONF.glob("*.yaml"))  # (plug-ins: ConfigStore)
+    for name in strategies.BUILT_IN:
+        s = strategies.get(name)
         preset = OmegaConf.to_container(OmegaConf.load(CONF / f"{name}.yaml"))["controller"]
         assert preset.pop("strategy") == name
         assert preset == {**s.defaults, **s.fixed}, name
@@ -198,51 +209,61 @@ def test_run_with_a_strategy_and_bad_strategy_input(tmp_path):
 OPINION = {s: dataclasses.replace(EMPIRICAL, strategy=s, tau=28) for s in ("dmvd", "dmmd", "dc")}
 
 
-def _ss(own_k=0, own_m=0, heard=0, pick=(0, 0, 0), ring=()):
-    ss = np.zeros((1, hooks.N_SS), np.int64)
-    ss[0, hooks.SS_K], ss[0, hooks.SS_M], ss[0, hooks.SS_HEARD] = own_k, own_m, heard
-    ss[0, hooks.SS_PICK_OP], ss[0, hooks.SS_PICK_K], ss[0, hooks.SS_PICK_M] = pick
-    for q, op in enumerate(ring):
-        ss[0, hooks.SS_RING + q] = op
+def _ss(name, own_k=0, own_m=0, heard=0, pick=(0, 0, 0), ring=()):
+    ss = np.zeros((1, len(strategies.get(name).int_slots)), np.int64)
+    ss[0, opinion.S_K], ss[0, opinion.S_M], ss[0, opinion.S_HEARD] = own_k, own_m, heard
+    ss[0, opinion.S_PICK_OP], ss[0, opinion.S_PICK_K], ss[0, opinion.S_PICK_M] = pick
+    for q, op in enumerate(ring if name == "dmmd" else ()):
+        ss[0, dmmd.S_RING + q] = op
     return ss
 
 
+def _rule(name, own, ss, g=2):
+    """The opinion robot 0 holds after its dissemination ends at step 50 with state ss."""
+    s = strategies.get(name)
+    ss[0, opinion.S_MODE], ss[0, opinion.S_END] = opinion.DISSEMINATE, 50
+    decision, ri = np.array([own]), np.zeros((1, K.N_RI), np.int64)
+    pi = np.array([12, g], np.int64)[:sum(p.kind is int for p in s.params)]
+    s.hooks.timer(0, 50, KEY1, ss, np.full((1, 1), 2.0), pi, np.array([100.0, 100.0]), decision, ri,
+                  np.zeros((1, 8), np.int64), np.zeros((1, 8), np.int8), np.zeros(1, np.int64))
+    assert ri[0, K.R_N_DEC] == int(decision[0] != own)  # a change is logged, keeping is not
+    return int(decision[0])
+
+
 def test_opinion_rules_on_hand_made_states():
-    rule = hooks.apply_rule.py_func
     # nobody heard: every rule keeps its opinion
-    for sid in (hooks.DMVD, hooks.DMMD, hooks.DC):
-        assert rule(sid, 0, 1, _ss(heard=0, pick=(0, 9, 9), ring=(0, 0)), 2) == 1
+    for name in ("dmvd", "dmmd", "dc"):
+        assert _rule(name, 1, _ss(name, heard=0, pick=(0, 9, 9), ring=(0, 0))) == 1
     # dmvd adopts the opinion it heard (and only that)
-    assert rule(hooks.DMVD, 0, 1, _ss(heard=3, pick=(0, 1, 5)), 2) == 0
-    assert rule(hooks.DMVD, 0, 0, _ss(heard=3, pick=(0, 1, 5)), 2) == 0
+    assert _rule("dmvd", 1, _ss("dmvd", heard=3, pick=(0, 1, 5))) == 0
+    assert _rule("dmvd", 0, _ss("dmvd", heard=3, pick=(0, 1, 5))) == 0
     # dmmd: majority of itself and the last G heard; a tie keeps its own
-    assert rule(hooks.DMMD, 0, 1, _ss(heard=2, ring=(0, 0)), 2) == 0
-    assert rule(hooks.DMMD, 0, 0, _ss(heard=1, ring=(1,)), 2) == 0  # 1 vs 1: keep
-    assert rule(hooks.DMMD, 0, 1, _ss(heard=5, ring=(0, 1)), 2) == 1
-    assert rule(hooks.DMMD, 0, 0, _ss(heard=4, ring=(1, 1, 1, 0)), 4) == 1
+    assert _rule("dmmd", 1, _ss("dmmd", heard=2, ring=(0, 0))) == 0
+    assert _rule("dmmd", 0, _ss("dmmd", heard=1, ring=(1,))) == 0  # 1 vs 1: keep
+    assert _rule("dmmd", 1, _ss("dmmd", heard=5, ring=(0, 1))) == 1
+    assert _rule("dmmd", 0, _ss("dmmd", heard=4, ring=(1, 1, 1, 0)), g=4) == 1
     # dc adopts only a better-rated opinion: rho 3/4 beats 1/2, 1/4 does not, equal does not
-    assert rule(hooks.DC, 0, 0, _ss(own_k=1, own_m=2, heard=1, pick=(1, 3, 4)), 2) == 1
-    assert rule(hooks.DC, 0, 0, _ss(own_k=1, own_m=2, heard=1, pick=(1, 1, 4)), 2) == 0
-    assert rule(hooks.DC, 0, 0, _ss(own_k=2, own_m=4, heard=1, pick=(1, 1, 2)), 2) == 0
-    assert rule(hooks.DC, 0, 0, _ss(own_k=0, own_m=0, heard=1, pick=(1, 1, 3)), 2) == 1  # no samples: rho 0
+    assert _rule("dc", 0, _ss("dc", own_k=1, own_m=2, heard=1, pick=(1, 3, 4))) == 1
+    assert _rule("dc", 0, _ss("dc", own_k=1, own_m=2, heard=1, pick=(1, 1, 4))) == 0
+    assert _rule("dc", 0, _ss("dc", own_k=2, own_m=4, heard=1, pick=(1, 1, 2))) == 0
+    assert _rule("dc", 0, _ss("dc", own_k=0, own_m=0, heard=1, pick=(1, 1, 3))) == 1  # no samples: rho 0
 
 
 def test_receiving_listens_only_while_disseminating_and_picks_independently_of_order():
-    key = np.array([np.uint64(12345)])
-    msgs = [(s, 100 + 7 * s, hooks.encode.py_func(s % 2, s, 10)) for s in range(1, 9)]
+    msgs = [(s, 100 + 7 * s, opinion.encode(s % 2, s, 10)) for s in range(1, 9)]
     picks = []
     for order in (msgs, msgs[::-1], msgs[3:] + msgs[:3]):
-        ss, sf, ri = _ss(), np.full((1, hooks.N_SF), 2.0), np.zeros((1, K.N_RI), np.int64)
-        ss[0, hooks.SS_MODE] = hooks.DISSEMINATE
+        ss, sf, ri = _ss("dc"), np.full((1, 1), 2.0), np.zeros((1, K.N_RI), np.int64)
+        ss[0, opinion.S_MODE] = opinion.DISSEMINATE
         for sender, step, value in order:
-            hooks.receive(hooks.DC, 0, sender, step, value, key, ss, sf, ri, 2)
-        assert ss[0, hooks.SS_HEARD] == 8 and ri[0, K.R_CONSUMED] == 8
-        picks.append(tuple(ss[0, [hooks.SS_PICK_OP, hooks.SS_PICK_K, hooks.SS_PICK_M]]))
+            strategies.get("dc").hooks.receive(0, step + 1, sender, step, value, KEY1, ss, sf, PI0, PF0, ri)
+        assert ss[0, opinion.S_HEARD] == 8 and ri[0, K.R_CONSUMED] == 8
+        picks.append(tuple(ss[0, [opinion.S_PICK_OP, opinion.S_PICK_K, opinion.S_PICK_M]]))
         assert picks[-1][1] in range(1, 9) and picks[-1][2] == 10 and picks[-1][0] == picks[-1][1] % 2
     assert len(set(picks)) == 1
-    ss, sf, ri = _ss(), np.full((1, hooks.N_SF), 2.0), np.zeros((1, K.N_RI), np.int64)
-    hooks.receive(hooks.DMVD, 0, 1, 5, 1, key, ss, sf, ri, 2)  # exploring: not listening
-    assert ss[0, hooks.SS_HEARD] == 0 and ri[0, K.R_CONSUMED] == 0
+    ss, sf, ri = _ss("dmvd"), np.full((1, 1), 2.0), np.zeros((1, K.N_RI), np.int64)
+    strategies.get("dmvd").hooks.receive(0, 6, 1, 5, 1, KEY1, ss, sf, PI0, PF0, ri)  # exploring: not listening
+    assert ss[0, opinion.S_HEARD] == 0 and ri[0, K.R_CONSUMED] == 0
 
 
 def test_opinion_rules_start_half_half_and_log_opinion_changes():

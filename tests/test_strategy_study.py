@@ -36,9 +36,9 @@ def test_the_strategies_grid_names_every_strategy_with_its_defaults():
     assert cfg.campaign == "strategies" and cfg.grid.strategies and cfg.n_seeds == 100
     assert cfg.grid.fill_ratios == [0.35, 0.40, 0.45, 0.48, 0.52, 0.55, 0.60, 0.65]
     jobs = ev.plan(cfg)
-    assert len(jobs) == 6 * 8 * 100
+    assert len(jobs) == 6 * 8 * 100  # the built-in rules (a plug-in joins through grid.groups)
     by_group = {j.group: j.controller for j in jobs}
-    assert sorted({c.strategy for c in by_group.values()}) == strategies.names()
+    assert sorted({c.strategy for c in by_group.values()}) == sorted(strategies.BUILT_IN)
     for c in by_group.values():
         s = strategies.get(c.strategy)
         for key, value in {**s.defaults, **s.fixed}.items():
@@ -60,6 +60,26 @@ def test_wilson_interval_covers_like_the_exact_one():
         lo, hi = strategy_study.wilson(k, n)
         exact = binomtest(k, n).proportion_ci(0.95, method="wilson")
         assert lo == pytest.approx(exact.low, abs=1e-12) and hi == pytest.approx(exact.high, abs=1e-12)
+    for n in range(1, 200):  # the interval holds the share itself, exactly at 0 and 1 (rounding: issue 26)
+        assert strategy_study.wilson(0, n)[0] == 0.0 and strategy_study.wilson(n, n)[1] == 1.0
+        for k in range(0, n + 1, 7):
+            lo, hi = strategy_study.wilson(k, n)
+            assert lo <= k / n <= hi
+
+
+def test_the_figure_draws_cells_whose_exit_probability_is_0_or_1(tmp_path):
+    """`abm evaluate grid=strategies n_seeds=10` ended in a traceback ('yerr' must not contain negative values)
+    when a cell's exit probability was 0 or 1 and its interval missed it by a rounding error."""
+    from abm import strategy_figures
+
+    rows = []
+    for f, k in ((0.40, 0), (0.48, 3), (0.60, 10)):
+        lo, hi = strategy_study.wilson(k, 10)
+        rows.append({"group": "dmvd:u-/empirical", "surface": "random", "fill_ratio": f, "exit_prob": k / 10,
+                     "exit_prob_lo": lo + (1e-16 if k == 0 else 0.0), "exit_prob_hi": hi - (1e-16 if k == 10 else 0.0),
+                     "consensus_s_median": 100.0 if k else math.nan})
+    paths = strategy_figures.save_figures(pl.DataFrame(rows), tmp_path)
+    assert paths["strategies_speed_accuracy"].stat().st_size > 10_000
 
 
 @pytest.fixture(scope="module")
@@ -80,7 +100,7 @@ def test_evaluate_grid_strategies_writes_the_study(campaign):
         assert (out / name).is_file(), name
     assert "exit probability" in stdout and "| dmmd:u-/empirical | random | 0.60 | 4 |" in stdout
     table = pl.read_parquet(out / "strategies.parquet")
-    assert table.height == 12 and sorted(set(table["strategy"])) == strategies.names()
+    assert table.height == 12 and sorted(set(table["strategy"])) == sorted(strategies.BUILT_IN)
     runs = store.scan(tmp / "store", "runs", "strategies").collect()
     assert runs.height == 48
     # the study's numbers from the runs by hand

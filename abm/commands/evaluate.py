@@ -103,7 +103,7 @@ def group_controller(label, base: C.ControllerConfig, robot: C.RobotConfig) -> C
     strategy = None
     if ":" in label:
         strategy, rest = label.split(":")
-        if strategy not in strategies.REGISTRY:
+        if strategy not in strategies.names():
             raise ConfigError("grid.groups", label, allowed)
         mode, preset = rest.split("/")
     else:

@@ -13,6 +13,8 @@ the columns of parameters the space does not search are null. `pso.strategy` nam
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import polars as pl
 
@@ -24,17 +26,22 @@ PARAM_COLUMNS = ("tau", "s", "d_mm", "h", "p_c", "explore_mean_s", "disseminatio
 
 
 def _coords(positions: np.ndarray, names=PARAM_NAMES, repeat: int = 1) -> dict:
-    """Every PARAM_COLUMNS column of rows over `names`, each row `repeat` times; null where not searched."""
+    """Every PARAM_COLUMNS column of rows over `names`, each row `repeat` times; null where not searched. The
+    searched parameters without a column of their own (a plug-in's) go into `strategy_params` (JSON)."""
     positions = np.asarray(positions, dtype=np.float64)
     names = tuple(names)
     if positions.ndim != 2 or positions.shape[1] != len(names):
         raise ValueError(f"positions of shape {positions.shape} are not {tuple(names)} rows")
-    unknown = [n for n in names if n not in PARAM_COLUMNS]
-    if unknown:
-        raise ValueError(f"search parameters {unknown} have no column in the pso/validation tables (abm.schemas)")
     n = positions.shape[0] * repeat
-    return {c: np.repeat(positions[:, names.index(c)], repeat) if c in names
-            else pl.Series(c, [None] * n, dtype=pl.Float64) for c in PARAM_COLUMNS}
+    out = {c: np.repeat(positions[:, names.index(c)], repeat) if c in names
+           else pl.Series(c, [None] * n, dtype=pl.Float64) for c in PARAM_COLUMNS}
+    extra = [k for k, name in enumerate(names) if name not in PARAM_COLUMNS]
+    if extra:
+        rows = [json.dumps({names[k]: float(row[k]) for k in extra}, sort_keys=True) for row in positions]
+        out["strategy_params"] = pl.Series("strategy_params", [r for r in rows for _ in range(repeat)], dtype=pl.String)
+    else:
+        out["strategy_params"] = pl.Series("strategy_params", [None] * n, dtype=pl.String)
+    return out
 
 
 def iteration_tables(optimization_id: str, state: PSOState, names=PARAM_NAMES,

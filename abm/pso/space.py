@@ -65,9 +65,15 @@ class SearchSpace:
                              f"(strategy {self.strategy})")
         out = []
         fb = base.feedback if feedback is None else bool(feedback)
+        from abm.strategies.base import controller_fields
+
+        fields = controller_fields()
         for row in positions:
             values = {n: int(v) if i else float(v) for n, v, i in zip(self.names, row, self.integer)}
-            out.append(dataclasses.replace(base, name="particle", feedback=fb, **values))
+            own = {n: v for n, v in values.items() if n not in fields}  # a plug-in's: controller.params
+            values = {n: v for n, v in values.items() if n in fields}
+            params = {**(base.params or {}), **own} if own else base.params
+            out.append(dataclasses.replace(base, name="particle", feedback=fb, params=params, **values))
         return out
 
     def describe(self, x) -> str:

@@ -1,0 +1,1 @@
+"""An abm strategy plug-in: the k-unanimity rule (abm_kunanimity.kunanimity)."""
