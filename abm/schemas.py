@@ -38,6 +38,7 @@ META_SCHEMA_VERSION = b"abm.schema_version"
 META_TABLE = b"abm.table"
 META_BATCH = b"abm.batch"  # the write_tables call that wrote the part (its tables share it)
 META_COMPACTION = b"abm.compaction"  # JSON: {"id", "index", "n_parts", "supersedes": [names]}
+META_CHECKSUM = b"abm.checksum"  # "sha256:<hex>" of the part's bytes before its footer (abm.store.checksum_of)
 
 _I64, _I32, _I8, _F64, _STR, _BOOL = pa.int64(), pa.int32(), pa.int8(), pa.float64(), pa.string(), pa.bool_()
 

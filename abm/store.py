@@ -15,12 +15,21 @@ What a reader sees (`scan`, the one reader of every table):
 Writers: every part is written to a temporary name and renamed (fsync'd). `write_tables` holds a
 per-campaign lock file (`<root>/.locks/`, fcntl) while it checks which runs are stored and writes
 the rest, so concurrent writers (Hydra multirun, two shells) store every run exactly once.
+
+A root is a store: the first part written puts a marker file (`abm-store.json`, with the writer's
+schema version) in it, and the admin verbs (abm.store_admin) touch only a root that has one (or
+that holds nothing but store folders: a store written before the marker). Partition values are
+taken from the folder below the root only (`campaign=` of the part's own folder), never from the
+root's path, and a link that leads out of the root is refused rather than followed. Every part
+carries the SHA-256 of its bytes before the Parquet footer in its metadata (`abm.checksum`), which
+`abm store verify` checks.
 """
 
 from __future__ import annotations
 
 import errno
 import fcntl
+import hashlib
 import json
 import os
 import re
@@ -42,6 +51,10 @@ _CAMPAIGN_RE = re.compile(r"^[A-Za-z0-9_.\-]+$")
 _PART_RE = re.compile(r"^part-([A-Za-z0-9_.\-]+)\.parquet$")
 LOCK_DIR = ".locks"
 QUARANTINE_DIR = "_quarantine"
+MARKER = "abm-store.json"  # written with a store's first part: what makes a folder a store
+# A campaign's longest folder or file name is its compaction lock, `campaign=<name>.compact.lock`, and a
+# filesystem allows 255 bytes per name: names up to this length fit everywhere abm puts them.
+MAX_CAMPAIGN_CHARS = 200
 
 
 class StoreError(ValueError):
@@ -67,9 +80,65 @@ class SchemaMismatchError(StoreError):
 
 
 def check_campaign(name: str) -> str:
+    """A campaign name is one folder name below every table and out_dir: letters, digits, '_', '-', '.',
+    not only dots ('.' and '..' name the folder itself or its parent), at most MAX_CAMPAIGN_CHARS."""
     if not isinstance(name, str) or not _CAMPAIGN_RE.match(name):
         raise StoreError(f"campaign={name!r} is not allowed: use letters, digits, '_', '-', '.'")
+    if set(name) == {"."}:
+        raise StoreError(f"campaign={name!r} is not allowed: a name of dots only names a folder's own or parent "
+                         "folder; use letters, digits, '_', '-', '.'")
+    if len(name.encode()) > MAX_CAMPAIGN_CHARS:
+        raise StoreError(f"campaign={name[:20]}... ({len(name.encode())} bytes) is not allowed: at most "
+                         f"{MAX_CAMPAIGN_CHARS} bytes, so that its folders and lock files fit the filesystem")
     return name
+
+
+def check_root(root: str | os.PathLike) -> Path:
+    """An empty store.root would mean the current folder: refused, the store must be named."""
+    if str(root).strip() == "":
+        raise StoreError("store.root='' is not allowed: an empty path would mean the current folder; "
+                         "name the store's folder (default outputs/store)")
+    return Path(root)
+
+
+def read_marker(root: str | os.PathLike) -> dict | None:
+    """The store's marker (None if it has none); raises StoreError if it is not one of abm's."""
+    path = Path(root) / MARKER
+    try:
+        data = json.loads(path.read_text())
+        int(data["schema_version"])
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise StoreError(f"store.root={str(root)!r}: {MARKER} is not an abm store marker ({exc}); "
+                         "move it away if the folder is not a store") from None
+    return data
+
+
+def ensure_marker(root: str | os.PathLike) -> None:
+    """Write the marker if the store has none, or one of an older schema version (atomic)."""
+    from abm.atomic import write_text
+
+    marker = read_marker(root)
+    if marker is not None and int(marker["schema_version"]) >= SCHEMA_VERSION:
+        return
+    write_text(Path(root) / MARKER, json.dumps({"abm_store": True, "schema_version": SCHEMA_VERSION}) + "\n")
+
+
+def inside(root: str | os.PathLike, path: Path) -> bool:
+    """Whether `path`, links resolved, lies in `root` (links resolved): links out of a store are refused."""
+    real_root = os.path.realpath(root)
+    real = os.path.realpath(path)
+    return real == real_root or real.startswith(real_root.rstrip(os.sep) + os.sep)
+
+
+class LinkOutError(StoreError):
+    """A table folder, campaign folder or part that is a link leading out of the store: never followed."""
+
+    def __init__(self, path: Path, root):
+        self.path = Path(path)
+        super().__init__(f"store path {str(path)!r} is a link that leads out of store.root={str(root)!r} "
+                         f"(to {os.path.realpath(path)!r}): refused, not followed; replace it with the files")
 
 
 def table_dir(root: str | os.PathLike, table: str) -> Path:
@@ -80,7 +149,7 @@ def table_dir(root: str | os.PathLike, table: str) -> Path:
 
 def check_writable(root: str | os.PathLike) -> Path:
     """Create the store root if needed and prove it is writable; raise StoreError otherwise."""
-    root = Path(root)
+    root = check_root(root)
     try:
         root.mkdir(parents=True, exist_ok=True)
         probe = root / f".probe-{uuid.uuid4().hex}"
@@ -173,10 +242,22 @@ def inspect_part(path: Path, table: str, root=None) -> Part:
 
 
 def part_files(root: str | os.PathLike, table: str, campaign: str | None = None) -> list[Path]:
-    """Every `part-*.parquet` file of `table` (optionally of one campaign), sorted by path."""
+    """Every `part-*.parquet` file of `table` (optionally of one campaign), sorted by path. A table
+    folder, campaign folder or part that is a link out of the root raises LinkOutError."""
     folder = table_dir(root, table)
+    if folder.is_symlink() and not inside(root, folder):
+        raise LinkOutError(folder, root)
     pattern = f"campaign={campaign}" if campaign is not None else "campaign=*"
-    return sorted(p for p in folder.glob(f"{pattern}/part-*.parquet") if p.is_file())
+    for sub in folder.glob(pattern):
+        if sub.is_symlink() and not inside(root, sub):
+            raise LinkOutError(sub, root)
+    out = []
+    for p in folder.glob(f"{pattern}/part-*.parquet"):
+        if p.is_symlink() and not inside(root, p):
+            raise LinkOutError(p, root)
+        if p.is_file():
+            out.append(p)
+    return sorted(out)
 
 
 def _complete_compactions(parts: list[Part]) -> set[tuple[str, str]]:
@@ -258,14 +339,24 @@ def _empty(table: str) -> pl.LazyFrame:
     return empty.lazy()
 
 
+def scan_files(paths: list[Path], table: str, campaign: str, **kw) -> pl.LazyFrame:
+    """Lazy frame over part files of one campaign of `table` in the current schema, `campaign` set
+    from the campaign folder. Hive partitioning is off: a `key=value` folder in the root's own path
+    (`.../seed=5/store`) must not become a column."""
+    lf = pl.scan_parquet([str(p) for p in paths], hive_partitioning=False, schema=_pl_schema(table),
+                         missing_columns="insert", **kw)
+    return lf.with_columns(pl.lit(campaign, dtype=pl.String).alias("campaign"))
+
+
 def frame_of(parts: list[Part], table: str) -> pl.LazyFrame:
     """Lazy frame over `parts` of `table` in the current schema (plus `campaign` from the partition)."""
     if not parts:
         return _empty(table)
-    cols = schemas.columns(table)
-    lf = pl.scan_parquet([str(p.path) for p in parts], hive_partitioning=True, schema=_pl_schema(table),
-                         hive_schema={"campaign": pl.String} if "campaign" not in cols else None,
-                         missing_columns="insert")
+    by_camp: dict[str, list[Path]] = {}
+    for p in parts:
+        by_camp.setdefault(p.campaign, []).append(p.path)
+    frames = [scan_files(paths, table, camp) for camp, paths in by_camp.items()]
+    lf = frames[0] if len(frames) == 1 else pl.concat(frames, how="vertical")
     return fill_defaults(lf, table, min(p.version for p in parts))
 
 
@@ -342,12 +433,68 @@ def _write_options(arrow: pa.Table) -> dict:
     return opts
 
 
+class _HashingFile:
+    """A file that hashes what is written through it (the Parquet writer's sink)."""
+
+    def __init__(self, fh):
+        self.fh, self.sha, self.n = fh, hashlib.sha256(), 0
+
+    def write(self, data) -> int:
+        self.sha.update(data)
+        self.n += len(data)
+        return self.fh.write(data)
+
+    def flush(self) -> None:
+        self.fh.flush()
+
+    def tell(self) -> int:
+        return self.n
+
+    def writable(self) -> bool:
+        return True
+
+    def close(self) -> None:  # the caller closes the file
+        pass
+
+    @property
+    def closed(self) -> bool:
+        return False
+
+
+def _write_parquet(arrow: pa.Table, where: Path, **opts) -> None:
+    """Write a part with its checksum: the SHA-256 of every byte before the footer (magic, pages, page
+    headers, dictionaries), put in the footer's metadata before it is written (see `checksum_of`)."""
+    with open(where, "wb") as fh:
+        sink = _HashingFile(fh)
+        writer = pq.ParquetWriter(sink, arrow.schema, **opts)
+        try:
+            writer.write_table(arrow)
+            writer.add_key_value_metadata({schemas.META_CHECKSUM.decode(): "sha256:" + sink.sha.hexdigest()})
+        finally:
+            writer.close()
+
+
+def checksum_of(path: Path) -> tuple[str | None, str]:
+    """(the checksum a part carries or None for a part written before checksums, the checksum of its
+    bytes now); raises OSError or ValueError if the file has no Parquet footer to go by."""
+    data = Path(path).read_bytes()
+    if len(data) < 12 or data[-4:] != b"PAR1":
+        raise ValueError("no Parquet footer")
+    footer_len = int.from_bytes(data[-8:-4], "little")
+    start = len(data) - 8 - footer_len
+    if start < 4:
+        raise ValueError("footer length out of range")
+    kv = pq.read_metadata(pa.BufferReader(data)).metadata or {}
+    carried = kv.get(schemas.META_CHECKSUM)
+    return (carried.decode() if carried else None), "sha256:" + hashlib.sha256(memoryview(data)[:start]).hexdigest()
+
+
 def _write_tmp(arrow: pa.Table, path: Path, root) -> Path:
     """Write `arrow` to a temporary name beside `path` and fsync it; returns the temporary path."""
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        pq.write_table(arrow, tmp, **_write_options(arrow))
+        _write_parquet(arrow, tmp, **_write_options(arrow))
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
     except OSError as exc:
@@ -380,8 +527,23 @@ def write(root: str | os.PathLike, table: str, campaign: str, df: pl.DataFrame |
     if arrow.num_rows == 0:
         return None
     path = table_dir(root, table) / f"campaign={campaign}" / f"part-{uuid.uuid4().hex}.parquet"
-    _commit([(_write_tmp(arrow, path, root), path)])
+    tmp = _write_tmp(arrow, path, root)
+    try:
+        _mark(root)
+        _commit([(tmp, path)])
+    except BaseException:
+        _unlink(tmp)
+        raise
     return path
+
+
+def _mark(root) -> None:
+    """ensure_marker, as a write failure (StoreWriteError) if the root cannot take it."""
+    try:
+        ensure_marker(root)
+    except OSError as exc:
+        raise StoreWriteError(f"cannot write {MARKER} in store.root={str(root)!r}: {exc.strerror}; nothing "
+                              "was kept: fix the fault and re-run the same command to finish") from None
 
 
 @contextmanager
@@ -442,7 +604,13 @@ def write_tables(root: str | os.PathLike, campaign: str, tables: dict[str, pl.Da
                 _unlink(tmp)
             raise
         try:
+            if pairs:
+                _mark(root)
             _commit(pairs)
+        except StoreWriteError:
+            for tmp, _ in pairs:
+                _unlink(tmp)
+            raise
         except OSError as exc:
             for tmp, _ in pairs:
                 _unlink(tmp)

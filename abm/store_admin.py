@@ -18,8 +18,10 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import re
 import time
 import uuid
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,110 +48,155 @@ class Problem:
         return f"{self.kind:<22} {where}: {self.detail}"
 
 
-# ------------------------------------------------------------------ info
-def info(root: str | os.PathLike) -> pl.DataFrame:
-    """One row per (table, campaign): what a reader sees, plus files readers ignore."""
-    root = Path(root)
-    rows = []
-    for table in SCHEMAS:
-        if not store.table_dir(root, table).is_dir():
-            continue
-        campaigns = sorted({p.parent.name.split("=", 1)[1] for p in store.part_files(root, table)})
-        for camp in campaigns:
-            visible = store.visible_parts(root, table, camp)
-            n_files = len(store.part_files(root, table, camp))
-            runs = None
-            models = ""
-            if table in RUN_TABLES and visible:
-                lf = store.frame_of(visible, table)
-                runs = lf.select(pl.col("run_id").n_unique()).collect().item()
-                if table == "runs":
-                    models = ",".join(str(v) for v in sorted(lf.select(pl.col("model_version").unique())
-                                                               .collect()["model_version"].to_list()))
-            rows.append(dict(table=table, campaign=camp, rows=sum(p.rows for p in visible), runs=runs,
-                             parts=len(visible), ignored_parts=n_files - len(visible),
-                             bytes=sum(p.bytes for p in visible),
-                             schema_versions=",".join(str(v) for v in sorted({p.version for p in visible})),
-                             model_versions=models))
-    return pl.DataFrame(rows, schema={"table": pl.String, "campaign": pl.String, "rows": pl.Int64, "runs": pl.Int64,
-                                      "parts": pl.Int64, "ignored_parts": pl.Int64, "bytes": pl.Int64,
-                                      "schema_versions": pl.String, "model_versions": pl.String})
+# ------------------------------------------------------------------ what is a store
+STORE_ENTRIES = {*SCHEMAS, store.LOCK_DIR, store.QUARANTINE_DIR, store.MARKER}
 
 
-def format_info(df: pl.DataFrame, root) -> str:
-    lines = [f"store {str(root)!r} (this abm writes schema version {schemas.SCHEMA_VERSION})"]
-    if df.height == 0:
-        return lines[0] + ": empty"
-    head = f"{'table':<11} {'campaign':<24} {'rows':>10} {'runs':>8} {'parts':>6} {'ignored':>7} {'MB':>9}  schema  model"
-    lines.append(head)
-    for r in df.iter_rows(named=True):
-        runs = "" if r["runs"] is None else str(r["runs"])
-        lines.append(f"{r['table']:<11} {r['campaign']:<24} {r['rows']:>10} {runs:>8} {r['parts']:>6} "
-                     f"{r['ignored_parts']:>7} {r['bytes'] / 1e6:>9.3f}  {r['schema_versions']:<6}  {r['model_versions']}")
-    lines.append(f"total: {df['rows'].sum()} rows in {df['parts'].sum()} parts, {df['bytes'].sum() / 1e6:.3f} MB")
-    return "\n".join(lines)
+def _store_entry(name: str) -> bool:
+    return name in STORE_ENTRIES or name.startswith((".probe-", f".{store.MARKER}."))
 
 
-# ------------------------------------------------------------------ verify
-def _read_full(path: Path) -> str | None:
-    """None if the whole part reads, else why not."""
+def recognise(root: str | os.PathLike) -> Path:
+    """The root, if it is a store: it has the marker `abm-store.json`, or (a store written before the
+    marker) holds nothing but store folders. Anything else (a project folder, `.`, a home) is refused
+    with one line before any verb reads or moves a file in it."""
+    root = store.check_root(root)
+    if not root.is_dir():
+        raise store.StoreError(f"store.root={str(root)!r} is not a folder: name an existing store folder")
+    if store.read_marker(root) is not None:
+        return root
+    others = sorted(e.name for e in root.iterdir() if not _store_entry(e.name))
+    if others:
+        shown = ", ".join(repr(n) for n in others[:3]) + (f" and {len(others) - 3} more" if len(others) > 3 else "")
+        raise store.StoreError(f"store.root={str(root)!r} is not an abm store: it has no {store.MARKER} and holds "
+                               f"{shown}, which no store holds; name the store's own folder (default outputs/store)")
+    return root
+
+
+def _check_not_newer(root: Path) -> None:
+    """Repair and compact refuse a store marked by a newer abm: it may hold files this one does not know."""
+    marker = store.read_marker(root)
+    if marker is not None and int(marker["schema_version"]) > schemas.SCHEMA_VERSION:
+        raise store.NewerStoreError(f"store.root={str(root)!r} was written by an abm of schema version "
+                                    f"{marker['schema_version']}, this abm knows up to {schemas.SCHEMA_VERSION}: "
+                                    "upgrade abm to repair or compact it")
+
+
+# ------------------------------------------------------------------ reading every part, bad ones included
+def _bad(exc: store.StoreError) -> tuple[str, str]:
+    """(problem kind, detail) of an inspect_part failure."""
+    if isinstance(exc, store.NewerStoreError):
+        return "newer", str(exc)
+    if isinstance(exc, store.BadPartError):
+        return ("unreadable" if exc.reason.startswith(("is unreadable", "cannot be read")) else "foreign"), exc.reason
+    return "foreign", str(exc).split("; ")[0]
+
+
+def _read_full(path: Path, table: str, campaign: str, rows: int) -> str | None:
+    """None if the whole part reads with the store's own reader and has its footer's row count, else why not."""
     try:
-        pq.read_table(path)
-    except (OSError, pa.ArrowException) as exc:
-        return (str(exc).splitlines() or [type(exc).__name__])[0]
+        n = store.scan_files([path], table, campaign).collect().height
+    except Exception as exc:  # noqa: BLE001 - whatever the reader raises on a damaged file is the finding
+        return (str(exc).splitlines() or [type(exc).__name__])[0][:200]
+    if n != rows:
+        return f"{n} rows read, its footer says {rows}"
     return None
 
 
-def verify(root: str | os.PathLike, full: bool = True) -> list[Problem]:
-    """Every problem of the store (module docstring); `full` reads every part's data, not only its footer."""
-    root = Path(root)
+def _check_part(root: Path, f: Path, table: str, camp: str, full: bool, notes: list[str]):
+    """(Part, None) for a good part, (None, Problem) for a bad one; with `full` its checksum and data too."""
+    try:
+        part = store.inspect_part(f, table, root)
+    except store.StoreError as exc:
+        kind, detail = _bad(exc)
+        return None, Problem(kind, f, detail, table, camp)
+    if not full:
+        return part, None
+    try:
+        carried, actual = store.checksum_of(f)
+    except (OSError, ValueError, pa.ArrowException) as exc:
+        return None, Problem("unreadable", f, f"cannot be read ({exc})", table, camp)
+    if carried is None:
+        notes.append(f"no checksum   {f.relative_to(root)}: written before parts carried one; read in full instead")
+    elif carried != actual:
+        return None, Problem("corrupt", f, f"its bytes do not match its checksum (changed since written: {actual[:19]}"
+                             f"... against {carried[:19]}...)", table, camp)
+    why = _read_full(f, table, camp, part.rows)
+    if why is not None:
+        return None, Problem("unreadable", f, f"data pages do not read ({why})", table, camp)
+    return part, None
+
+
+def _committed(runs_parts: list[store.Part]) -> set[tuple[str, str]]:
+    """(campaign, batch) of every batch whose runs part is among the good `runs_parts` (or was compacted)."""
+    _, superseded = store._resolve(runs_parts)
+    out = {(p.campaign, p.batch) for p in runs_parts if p.batch}
+    for camp, name in superseded:
+        m = store._PART_RE.match(name)
+        if m:
+            out.add((camp, m.group(1)))
+    return out
+
+
+@dataclass
+class _Scan:
+    """What verify found: the problems and, per table, the good parts and the visible ones among them."""
+
+    problems: list[Problem]
+    good: dict[str, list[store.Part]]
+    visible: dict[str, list[store.Part]]
+
+
+def _scan(root: Path, full: bool, campaign: str | None, notes: list[str]) -> _Scan:
     problems: list[Problem] = []
-    if not root.is_dir():
-        return problems
     now = time.time()
-    for entry in sorted(root.iterdir()):
-        if entry.name in (store.LOCK_DIR, store.QUARANTINE_DIR) or entry.name.startswith(".probe-"):
-            continue
-        if entry.name not in SCHEMAS:
-            problems.append(Problem("foreign", entry, "not a store table (tables: " + ", ".join(SCHEMAS) + ")"))
-    for table in SCHEMAS:
+    if campaign is None:
+        for entry in sorted(root.iterdir()):
+            if not _store_entry(entry.name):
+                notes.append(f"outside       {entry.name}: not a store table; left alone (abm never moves "
+                             "what is outside the table folders)")
+    good: dict[str, list[store.Part]] = {}
+    visible: dict[str, list[store.Part]] = {}
+    for table in ["runs"] + [t for t in SCHEMAS if t != "runs"]:  # runs first: the other tables' commit point
         folder = store.table_dir(root, table)
+        good[table], visible[table] = [], []
+        if folder.is_symlink() and not store.inside(root, folder):
+            problems.append(Problem("link_out", folder, f"a link out of the store (to {os.path.realpath(folder)!r}); "
+                                    "never followed, left alone: replace it with the table's folder", table))
+            continue
         if not folder.is_dir():
             continue
-        for sub in sorted(folder.iterdir()):
+        subs = sorted(folder.iterdir()) if campaign is None else [folder / f"campaign={campaign}"]
+        for sub in subs:
+            if campaign is not None and not (sub.is_dir() or sub.is_symlink()):
+                continue
+            if sub.is_symlink() and not store.inside(root, sub):
+                problems.append(Problem("link_out", sub, f"a link out of the store (to {os.path.realpath(sub)!r}); "
+                                        "never followed, left alone", table))
+                continue
             if not (sub.is_dir() and sub.name.startswith("campaign=")):
                 problems.append(Problem("foreign", sub, f"not a campaign folder of table {table!r}", table))
                 continue
             camp = sub.name.split("=", 1)[1]
             for f in sorted(sub.iterdir()):
-                if f.name.endswith(".tmp") and f.name.startswith("."):
-                    if now - f.stat().st_mtime > STALE_TMP_S:
+                if f.is_symlink() and not store.inside(root, f):
+                    problems.append(Problem("link_out", f, f"a link out of the store (to {os.path.realpath(f)!r}); "
+                                            "not followed", table, camp))
+                elif f.name.endswith(".tmp") and f.name.startswith("."):
+                    if now - f.lstat().st_mtime > STALE_TMP_S:
                         problems.append(Problem("stale_tmp", f, "temporary of a writer that did not finish", table, camp))
                 elif not (f.is_file() and store._PART_RE.match(f.name)):
                     problems.append(Problem("foreign", f, "not a part file (part-<id>.parquet)", table, camp))
-        parts = []
-        for f in store.part_files(root, table):
-            camp = f.parent.name.split("=", 1)[1]
-            try:
-                parts.append(store.inspect_part(f, table, root))
-            except store.NewerStoreError as exc:
-                problems.append(Problem("newer", f, str(exc), table, camp))
-                continue
-            except store.BadPartError as exc:
-                kind = "unreadable" if exc.reason.startswith(("is unreadable", "cannot be read")) else "foreign"
-                problems.append(Problem(kind, f, exc.reason, table, camp))
-                continue
-            except store.SchemaMismatchError as exc:
-                problems.append(Problem("foreign", f, str(exc).split("; ")[0], table, camp))
-                continue
-            if full:
-                why = _read_full(f)
-                if why is not None:
-                    problems.append(Problem("unreadable", f, f"data pages do not read ({why})", table, camp))
-                    parts.pop()
-        visible, superseded = store._resolve(parts)
+                else:
+                    part, prob = _check_part(root, f, table, camp, full, notes)
+                    if prob is not None:
+                        problems.append(prob)
+                    else:
+                        good[table].append(part)
+        parts = good[table]
+        vis, superseded = store._resolve(parts)
         complete = store._complete_compactions(parts)
-        vis_names = {(p.campaign, p.name) for p in visible}
+        vis_names = {(p.campaign, p.name) for p in vis}
         for p in parts:
             if (p.campaign, p.name) in vis_names:
                 continue
@@ -160,14 +207,57 @@ def verify(root: str | os.PathLike, full: bool = True) -> list[Problem]:
                 problems.append(Problem("unfinished_compaction", p.path, "part of a compaction that did not finish; "
                                         "ignored by readers", table, p.campaign))
         if table in RUN_TABLES and table != "runs":
-            committed = store.committed_batches(root) if any(p.batch for p in visible) else set()
-            for p in visible:
+            committed = _committed(good["runs"])
+            kept = []
+            for p in vis:
                 if p.batch is not None and (p.campaign, p.batch) not in committed:
-                    problems.append(Problem("uncommitted", p.path, "its batch has no runs part (writer stopped "
-                                            "before its commit); ignored by readers", table, p.campaign))
+                    problems.append(Problem("uncommitted", p.path, "its batch has no good runs part (writer stopped "
+                                            "before its commit, or its runs part is bad); ignored by readers",
+                                            table, p.campaign))
+                else:
+                    kept.append(p)
+            vis = kept
+        visible[table] = vis
         if table == "runs":
-            problems += _duplicates(root, [p for p in visible if (p.campaign, p.name) in vis_names])
-    return problems
+            problems += _duplicates(root, vis)
+    problems += _incomplete(root, visible)
+    return _Scan(problems, good, visible)
+
+
+def _incomplete(root: Path, visible: dict[str, list[store.Part]]) -> list[Problem]:
+    """Stored runs with rows missing from `robots` (a run has n_robots of them) or `decisions` (as many
+    as its robots' n_decisions add up to): what a lost part that held many runs leaves behind."""
+    out = []
+    camps = sorted({p.campaign for p in visible.get("runs", [])})
+    for camp in camps:
+        runs = (store.frame_of([p for p in visible["runs"] if p.campaign == camp], "runs")
+                .select("run_id", "n_robots").unique("run_id"))
+        robots = store.frame_of([p for p in visible.get("robots", []) if p.campaign == camp], "robots")
+        decisions = store.frame_of([p for p in visible.get("decisions", []) if p.campaign == camp], "decisions")
+        counts = (runs.join(robots.group_by("run_id").agg(pl.len().alias("n_rob"),
+                                                          pl.col("n_decisions").sum().alias("n_dec_expected")),
+                            on="run_id", how="left")
+                  .join(decisions.group_by("run_id").agg(pl.len().alias("n_dec")), on="run_id", how="left")
+                  .with_columns(pl.col("n_rob", "n_dec", "n_dec_expected").fill_null(0))
+                  .filter((pl.col("n_rob") != pl.col("n_robots")) | (pl.col("n_dec") != pl.col("n_dec_expected")))
+                  .collect())
+        if counts.height:
+            ids = counts["run_id"].to_list()
+            out.append(Problem("incomplete_runs", None, f"{len(ids)} stored run(s) lack rows in robots or decisions "
+                               f"(first: {ids[0]}); repair takes them out of the store so that a resume runs them "
+                               "again", "runs", camp))
+    return out
+
+
+def verify(root: str | os.PathLike, full: bool = True, campaign: str | None = None,
+           notes: list[str] | None = None) -> list[Problem]:
+    """Every problem of the store (module docstring); `full` checks every part's checksum and reads its
+    data, not only its footer. Works on a store whose every part is bad. `notes` gets what is not a
+    problem but worth a line (parts without checksum, entries outside the table folders)."""
+    root = Path(root)
+    if not root.is_dir():
+        return []
+    return _scan(root, full, campaign, notes if notes is not None else []).problems
 
 
 def _duplicates(root: Path, visible: list[store.Part]) -> list[Problem]:
@@ -191,15 +281,121 @@ def _duplicates(root: Path, visible: list[store.Part]) -> list[Problem]:
     return out
 
 
+# ------------------------------------------------------------------ info
+def info(root: str | os.PathLike) -> pl.DataFrame:
+    """One row per (table, campaign): what a reader sees, plus files readers ignore. Bad parts count as
+    ignored (`abm store verify` names them): info works on a store whose every part is bad."""
+    root = Path(root)
+    scan = _scan(root, False, None, [])
+    rows = []
+    for table in SCHEMAS:
+        if not store.table_dir(root, table).is_dir() or (store.table_dir(root, table).is_symlink()
+                                                        and not store.inside(root, store.table_dir(root, table))):
+            continue
+        files: dict[str, int] = {}
+        for sub in store.table_dir(root, table).glob("campaign=*"):
+            if sub.is_dir() and store.inside(root, sub):
+                files[sub.name.split("=", 1)[1]] = sum(1 for f in sub.glob("part-*.parquet"))
+        for camp in sorted(files):
+            visible = [p for p in scan.visible[table] if p.campaign == camp]
+            runs = None
+            models = ""
+            if table in RUN_TABLES and visible:
+                lf = store.frame_of(visible, table)
+                runs = lf.select(pl.col("run_id").n_unique()).collect().item()
+                if table == "runs":
+                    models = ",".join(str(v) for v in sorted(lf.select(pl.col("model_version").unique())
+                                                               .collect()["model_version"].to_list()))
+            rows.append(dict(table=table, campaign=camp, rows=sum(p.rows for p in visible), runs=runs,
+                             parts=len(visible), ignored_parts=files[camp] - len(visible),
+                             bytes=sum(p.bytes for p in visible),
+                             schema_versions=",".join(str(v) for v in sorted({p.version for p in visible})),
+                             model_versions=models))
+    return pl.DataFrame(rows, schema={"table": pl.String, "campaign": pl.String, "rows": pl.Int64, "runs": pl.Int64,
+                                      "parts": pl.Int64, "ignored_parts": pl.Int64, "bytes": pl.Int64,
+                                      "schema_versions": pl.String, "model_versions": pl.String})
+
+
+def format_info(df: pl.DataFrame, root) -> str:
+    lines = [f"store {str(root)!r} (this abm writes schema version {schemas.SCHEMA_VERSION})"]
+    if df.height == 0:
+        return lines[0] + ": empty"
+    head = f"{'table':<11} {'campaign':<24} {'rows':>10} {'runs':>8} {'parts':>6} {'ignored':>7} {'MB':>9}  schema  model"
+    lines.append(head)
+    for r in df.iter_rows(named=True):
+        runs = "" if r["runs"] is None else str(r["runs"])
+        lines.append(f"{r['table']:<11} {r['campaign']:<24} {r['rows']:>10} {runs:>8} {r['parts']:>6} "
+                     f"{r['ignored_parts']:>7} {r['bytes'] / 1e6:>9.3f}  {r['schema_versions']:<6}  {r['model_versions']}")
+    lines.append(f"total: {df['rows'].sum()} rows in {df['parts'].sum()} parts, {df['bytes'].sum() / 1e6:.3f} MB"
+                 + (f"; {df['ignored_parts'].sum()} ignored parts: `abm store verify` says why"
+                    if df["ignored_parts"].sum() else ""))
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------ locks
+class CompactionBusy(store.StoreError):
+    pass
+
+
+def _compaction_lock(root: Path, campaign: str, what: str = "compact"):
+    """Non-blocking lock of one campaign's compaction and repair (they exclude each other)."""
+    folder = root / store.LOCK_DIR
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd = os.open(folder / f"campaign={campaign}.compact.lock", os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise store.StoreWriteError(f"store.root={str(root)!r} is not writable ({exc.strerror}): `abm store "
+                                    f"{what}` needs to lock campaign {campaign!r}") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise CompactionBusy(f"campaign={campaign!r}: an `abm store compact` or `abm store repair` of this "
+                             "campaign is running; run this again when it has finished") from None
+    return fd
+
+
+@contextmanager
+def admin_lock(root: Path, campaign: str, what: str):
+    """What repair holds per campaign: the compaction lock (a compaction in flight makes it refuse) and
+    the writers' lock (writers wait; repair never sees a batch between its renames)."""
+    fd = _compaction_lock(root, campaign, what)
+    try:
+        with store.campaign_lock(root, campaign):
+            yield
+    finally:
+        os.close(fd)
+
+
 # ------------------------------------------------------------------ repair
+BATCH_KINDS = {"unreadable", "foreign", "corrupt", "uncommitted"}  # a bad part takes its whole batch with it
+_BATCH_NAME = re.compile(r"^part-[0-9a-f]{32}\.parquet$")  # write_tables' parts: part-<batch id>.parquet
+
+
 def _batch_files(root: Path, campaign: str, name: str) -> list[Path]:
-    return [store.table_dir(root, t) / f"campaign={campaign}" / name for t in RUN_TABLES
-            if (store.table_dir(root, t) / f"campaign={campaign}" / name).is_file()]
+    """The parts of one batch in every run table, `runs` first: moving it first un-commits the batch."""
+    out = []
+    for t in ["runs"] + [t for t in RUN_TABLES if t != "runs"]:
+        f = store.table_dir(root, t) / f"campaign={campaign}" / name
+        if f.is_file() and not f.is_symlink():
+            out.append(f)
+    return out
+
+
+class RepairError(store.StoreError):
+    """Repair could not move or note what it meant to (read-only store, full disk): one line."""
 
 
 def repair(root: str | os.PathLike) -> tuple[Path | None, list[tuple[Problem, list[Path]]], list[Problem]]:
-    """Quarantine every bad or left-over file; returns (quarantine folder, moved, left alone)."""
-    root = Path(root)
+    """Quarantine every bad or left-over file; returns (quarantine folder, moved, left alone).
+
+    Per campaign, under the compaction lock and the writers' lock, it verifies again and then moves:
+    a bad part of a batch with every part of its batch (the runs part first, so the batch's runs are
+    un-committed and a resume runs them again), runs with missing rows out of every table (rewritten
+    parts without them, as a compaction; the originals moved). The NOTE.md that lists the moves is
+    written before the first move. Nothing outside the table folders is moved, nothing is deleted."""
+    root = recognise(root)
+    _check_not_newer(root)
     problems = verify(root)
     moved: list[tuple[Problem, list[Path]]] = []
     left: list[Problem] = []
@@ -209,61 +405,137 @@ def repair(root: str | os.PathLike) -> tuple[Path | None, list[tuple[Problem, li
     qdir = root / store.QUARANTINE_DIR / stamp
     note = [f"# abm store repair {time.strftime('%Y-%m-%d %H:%M:%S')}", "",
             "Files moved here from the store (same relative paths); nothing was deleted.", ""]
-    done: set[Path] = set()
-    for prob in problems:
-        if prob.kind == "newer" or prob.path is None:
-            left.append(prob)
-            continue
-        files = [prob.path]
-        if prob.kind == "duplicate":
-            part = store.inspect_part(prob.path, "runs", root)
-            ids = store._part_run_ids(part)
-            others = set()
-            for p in store.visible_parts(root, "runs", prob.campaign):
-                if p.path != prob.path and p.path not in done:
-                    others |= store._part_run_ids(p)
-            if not set(ids) <= others:  # partly new: keep it; compaction keeps one copy of each run
-                left.append(Problem("duplicate", prob.path, prob.detail + "; partly new runs: run "
-                                    f"`abm store compact campaign={prob.campaign}` to keep one copy of each",
-                                    "runs", prob.campaign))
-                continue
-            if part.batch:
-                files = _batch_files(root, prob.campaign, prob.path.name)
-        for f in files:
-            if f in done or not f.exists():
-                continue
-            dest = qdir / f.relative_to(root)
-            dest.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(f, dest)
-            done.add(f)
-        moved.append((prob, files))
-        note.append(f"- `{prob.path.relative_to(root)}` ({prob.kind}): {prob.detail}"
-                    + (f" (with its batch: {len(files)} files)" if len(files) > 1 else ""))
-    if moved:
-        qdir.mkdir(parents=True, exist_ok=True)
+    q = _Quarantine(root, qdir, note)
+    loose = [p for p in problems if not p.campaign]
+    for prob in loose:  # entries of a table folder that are no campaign folder: no campaign's lock covers them
+        _settle(root, q, prob, moved, left, set())
+    for camp in sorted({p.campaign for p in problems if p.campaign}):
+        try:
+            with admin_lock(root, camp, "repair"):
+                probs = verify(root, campaign=camp)  # again, under the locks: a writer may have committed meanwhile
+                done: set[Path] = set()
+                for prob in sorted(probs, key=lambda p: p.kind == "incomplete_runs"):
+                    _settle(root, q, prob, moved, left, done)
+        except CompactionBusy as exc:
+            left.append(Problem("busy", None, str(exc), "", camp))
+    q.finish()
+    return (qdir if q.started else None), moved, left
+
+
+class _Quarantine:
+    """Moves files into one quarantine folder; NOTE.md lists a move before the move is made."""
+
+    def __init__(self, root: Path, qdir: Path, note: list[str]):
+        self.root, self.qdir, self.note, self.started = root, qdir, note, False
+
+    def _write_note(self, lines: list[str]) -> None:
         from abm.atomic import write_text
 
-        write_text(qdir / "NOTE.md", "\n".join(note) + "\n")
-    return (qdir if moved else None), moved, left
+        try:
+            self.qdir.mkdir(parents=True, exist_ok=True)
+            write_text(self.qdir / "NOTE.md", "\n".join(lines) + "\n")
+        except OSError as exc:
+            raise RepairError(f"cannot write {str(self.qdir / 'NOTE.md')!r} ({exc.strerror}): nothing more was "
+                              "moved; free space or make the store writable and run `abm store repair` again") from None
+        self.started = True
+
+    def move(self, files: list[Path], line: str) -> None:
+        self.note.append(line)
+        self._write_note(self.note)
+        for f in files:
+            dest = self.qdir / f.relative_to(self.root)
+            try:
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(f, dest)
+            except OSError as exc:
+                raise RepairError(f"cannot move {str(f)!r} to {str(dest)!r} ({exc.strerror}): make the store "
+                                  "writable and run `abm store repair` again") from None
+
+    def finish(self) -> None:
+        pass
+
+
+def _settle(root: Path, q: _Quarantine, prob: Problem, moved: list, left: list, done: set[Path]) -> None:
+    """Move what `prob` is about (with its batch where a run must stay whole), or leave it with a reason."""
+    if prob.kind in ("newer", "link_out", "busy") or (prob.path is None and prob.kind != "incomplete_runs"):
+        left.append(prob)
+        return
+    if prob.kind == "incomplete_runs":
+        files = _take_out_incomplete(root, q, prob.campaign)
+        moved.append((prob, files))
+        return
+    if prob.path in done:
+        return
+    files = [prob.path]
+    if prob.kind == "duplicate":
+        part = store.inspect_part(prob.path, "runs", root)
+        ids = store._part_run_ids(part)
+        others = set()
+        for p in store.visible_parts(root, "runs", prob.campaign):
+            if p.path != prob.path and p.path not in done:
+                others |= store._part_run_ids(p)
+        if not set(ids) <= others:  # partly new: keep it; compaction keeps one copy of each run
+            left.append(Problem("duplicate", prob.path, prob.detail + "; partly new runs: run "
+                                f"`abm store compact campaign={prob.campaign}` to keep one copy of each",
+                                "runs", prob.campaign))
+            return
+        if part.batch:
+            files = _batch_files(root, prob.campaign, prob.path.name)
+    elif prob.kind in BATCH_KINDS and prob.table in RUN_TABLES and _BATCH_NAME.match(prob.path.name):
+        files = _batch_files(root, prob.campaign, prob.path.name) or [prob.path]
+        if prob.path not in files:
+            files.append(prob.path)
+    files = [f for f in files if f not in done and (f.exists() or f.is_symlink())]
+    if not files:
+        return
+    q.move(files, f"- `{prob.path.relative_to(root)}` ({prob.kind}): {prob.detail}"
+           + (f" (with its batch: {len(files)} files)" if len(files) > 1 else ""))
+    done.update(files)
+    moved.append((prob, files))
+
+
+def _take_out_incomplete(root: Path, q: _Quarantine, campaign: str) -> list[Path]:
+    """Take the campaign's runs with missing rows out of every run table: each part holding rows of them
+    is rewritten without them as a one-part compaction that supersedes it (readers switch at the rename),
+    and the original is then moved to the quarantine. `runs` goes last, so a kill in between leaves the
+    runs still reported incomplete, never rows of a run without its run."""
+    scan = _scan(root, False, campaign, [])
+    bad = [p for p in scan.problems if p.kind == "incomplete_runs"]
+    if not bad:
+        return []
+    runs = store.frame_of(scan.visible["runs"], "runs").select("run_id", "n_robots").unique("run_id")
+    robots = store.frame_of(scan.visible["robots"], "robots")
+    decisions = store.frame_of(scan.visible["decisions"], "decisions")
+    ids = (runs.join(robots.group_by("run_id").agg(pl.len().alias("n_rob"), pl.col("n_decisions").sum().alias("x")),
+                     on="run_id", how="left")
+           .join(decisions.group_by("run_id").agg(pl.len().alias("n_dec")), on="run_id", how="left")
+           .with_columns(pl.col("n_rob", "n_dec", "x").fill_null(0))
+           .filter((pl.col("n_rob") != pl.col("n_robots")) | (pl.col("n_dec") != pl.col("x")))
+           .collect()["run_id"])
+    drop = pl.Series(ids, dtype=pl.String).implode()
+    files: list[Path] = []
+    for table in [t for t in RUN_TABLES if t != "runs"] + ["runs"]:
+        for part in scan.visible.get(table, []):
+            df = store.frame_of([part], table).collect()
+            if not df["run_id"].is_in(drop).any():
+                continue
+            rest = df.filter(~pl.col("run_id").is_in(drop))
+            cid = uuid.uuid4().hex[:12]
+            q.move([], f"- `{part.path.relative_to(root)}`: rewritten without {df.height - rest.height} rows of "
+                   f"{len(ids)} incomplete run(s) (new part part-c{cid}-0000.parquet); the original moved here")
+            if rest.height:
+                meta = {schemas.META_COMPACTION: json.dumps({"id": cid, "index": 0, "n_parts": 1,
+                                                             "supersedes": [part.name]}).encode()}
+                if part.batch:
+                    meta[schemas.META_BATCH] = part.batch.encode()
+                new = part.path.with_name(f"part-c{cid}-0000.parquet")
+                store._commit([(store._write_tmp(store._arrow(table, rest, meta), new, root), new)])
+            q.move([part.path], f"  moved `{part.path.relative_to(root)}`")
+            files.append(part.path)
+    return files
 
 
 # ------------------------------------------------------------------ compact
-class CompactionBusy(store.StoreError):
-    pass
-
-
-def _compaction_lock(root: Path, campaign: str):
-    folder = root / store.LOCK_DIR
-    folder.mkdir(parents=True, exist_ok=True)
-    fd = os.open(folder / f"campaign={campaign}.compact.lock", os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        os.close(fd)
-        raise CompactionBusy(f"campaign={campaign!r}: another `abm store compact` of this campaign is running") from None
-    return fd
-
-
 @dataclass
 class CompactResult:
     table: str
@@ -282,6 +554,17 @@ def _leftovers(root: Path, table: str, campaign: str) -> list[Path]:
     return [p.path for p in parts if p.name not in names and ((p.campaign, p.name) in superseded or p.compaction)]
 
 
+def _compacted(visible: list[store.Part]) -> bool:
+    """Whether these visible parts are already what a compaction makes: at most one part, or the parts of
+    one compaction, at the current schema version (compacting them again would rewrite them for nothing)."""
+    if any(p.version < schemas.SCHEMA_VERSION for p in visible):
+        return False
+    if len(visible) <= 1:
+        return True
+    ids = {p.compaction["id"] if p.compaction else None for p in visible}
+    return None not in ids and len(ids) == 1
+
+
 def compact_table(root: Path, table: str, campaign: str, target_rows: int) -> tuple[CompactResult, list[Path]] | None:
     """Write the compacted parts of one table (the last rename switches readers); returns the
     result and the files it made obsolete (deleted by the caller after the grace period)."""
@@ -289,7 +572,7 @@ def compact_table(root: Path, table: str, campaign: str, target_rows: int) -> tu
     stale = _leftovers(root, table, campaign)
     visible = store.visible_parts(root, table, campaign)
     rows_before = sum(p.rows for p in visible)
-    if len(visible) <= 1 and not stale and not (visible and visible[0].version < schemas.SCHEMA_VERSION):
+    if not stale and _compacted(visible):
         return None
     cid = uuid.uuid4().hex[:12]
     # everything this compaction makes obsolete: the visible parts and the leftovers of earlier ones (their
@@ -311,10 +594,7 @@ def compact_table(root: Path, table: str, campaign: str, target_rows: int) -> tu
             index = {str(p.path): k for k, p in enumerate(group)}
             df = (store.frame_of(group, table).with_columns(pl.lit(0).alias("_part")).collect()
                   if len(group) == 1 else
-                  pl.scan_parquet([str(p.path) for p in group], hive_partitioning=True,
-                                  schema=store._pl_schema(table), missing_columns="insert",
-                                  hive_schema=None if "campaign" in schemas.columns(table) else {"campaign": pl.String},
-                                  include_file_paths="_file").collect())
+                  store.scan_files([p.path for p in group], table, campaign, include_file_paths="_file").collect())
             if "_file" in df.columns:
                 df = df.with_columns(pl.col("_file").replace_strict(index, return_dtype=pl.Int64).alias("_part")
                                      ).drop("_file")
@@ -336,18 +616,26 @@ def compact_table(root: Path, table: str, campaign: str, target_rows: int) -> tu
     return CompactResult(table, len(visible), rows_before, n, rows_after, time.perf_counter() - t0), obsolete
 
 
+# the temporary of a compacted part: .part-c<12 hex>-<4 digits>.parquet.<32 hex>.tmp (a writer's has no '-')
+_COMPACTION_TMP = re.compile(r"^\.part-c[0-9a-f]{12}-\d{4}\.parquet\.[0-9a-f]{32}\.tmp$")
+
+
 def compact(root: str | os.PathLike, campaign: str, target_rows: int = 2_000_000,
             grace_s: float = 2.0, tables=None) -> list[CompactResult]:
     """Compact every table of `campaign` (module docstring)."""
-    root = Path(root)
+    root = recognise(root)
+    _check_not_newer(root)
     store.check_campaign(campaign)
     if not any(store.part_files(root, t, campaign) for t in SCHEMAS if store.table_dir(root, t).is_dir()):
         raise store.StoreError(f"campaign={campaign!r} has no parts in store.root={str(root)!r}")
     fd = _compaction_lock(root, campaign)
     try:
-        for table in SCHEMAS:  # temporaries of killed compactions (a live one would hold the lock)
-            for tmp in (store.table_dir(root, table) / f"campaign={campaign}").glob(".part-c*.tmp"):
-                store._unlink(tmp)
+        store._mark(root)
+        for table in SCHEMAS:  # temporaries of killed compactions (a live one would hold the lock), and only
+            folder = store.table_dir(root, table) / f"campaign={campaign}"  # those: a writer's may start with c
+            for tmp in folder.glob(".part-c*.tmp"):
+                if _COMPACTION_TMP.match(tmp.name):
+                    store._unlink(tmp)
         out, obsolete = [], []
         for table in tables or [t for t in SCHEMAS if t != "runs"] + ["runs"]:
             if store.table_dir(root, table).is_dir():

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import polars as pl
+import pyarrow.parquet as pq
 import pytest
 
 from abm import api, schemas, store, store_admin
@@ -76,11 +77,15 @@ def test_verify_and_repair_find_and_quarantine_bad_parts(tmp_path):
     shutil.copy(sorted((root / "runs" / "campaign=fixture").glob("*.parquet"))[0], misplaced)
     dup = root / "runs" / "campaign=fixture" / "part-copy.parquet"  # the same runs once more
     shutil.copy(sorted((root / "runs" / "campaign=fixture").glob("*.parquet"))[0], dup)
-    found = {(p.kind, p.path.name) for p in store_admin.verify(root)}
-    assert found == {("unreadable", truncated.name), ("foreign", "notes.csv"),
+    found = {(p.kind, p.path.name if p.path else p.campaign) for p in store_admin.verify(root)}
+    # the truncated robots part (a version-1 part of no batch) held rows of runs that stay stored: incomplete
+    assert found == {("unreadable", truncated.name), ("foreign", "notes.csv"), ("incomplete_runs", "fixture_eval"),
                      ("foreign", "part-misplaced.parquet"), ("duplicate", "part-copy.parquet")}, found
+    lost = set(pq.read_table(sorted((FIXTURE / "robots" / "campaign=fixture_eval").glob("*.parquet"))[0])["run_id"]
+               .to_pylist())
     p = _abm("store", "verify", f"store.root={root}", cwd=tmp_path)
-    assert p.returncode == 1 and p.stdout.count("\n") == 5 and "4 problem(s)" in p.stdout
+    assert p.returncode == 1 and "5 problem(s)" in p.stdout and p.stdout.count("\n") == 7, p.stdout
+    assert "no checksum: 17 part(s)" in p.stdout  # the fixture's parts, written before checksums
 
     p = _abm("store", "repair", f"store.root={root}", cwd=tmp_path)
     assert p.returncode == 0, p.stdout + p.stderr
@@ -91,7 +96,9 @@ def test_verify_and_repair_find_and_quarantine_bad_parts(tmp_path):
         moved = q / f.relative_to(root)
         assert moved.is_file() and not f.exists() and f.name in note
     assert (q / truncated.relative_to(root)).read_bytes() == before[truncated][:-100]  # moved, not rewritten
-    assert store.scan(root, "runs").collect().height == 11  # every run still there once
+    assert store.scan(root, "runs", "fixture").collect().height == 3  # every run of the other campaign once
+    runs = store.scan(root, "runs", "fixture_eval").collect()["run_id"]
+    assert runs.len() == 8 - len(lost) and runs.n_unique() == runs.len() and not lost & set(runs)  # whole or absent
     assert _abm("store", "verify", f"store.root={root}", cwd=tmp_path).returncode == 0
 
 

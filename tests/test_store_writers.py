@@ -109,7 +109,7 @@ def test_a_write_failing_between_chunks_keeps_the_chunks_before_it(tmp_path, mon
     clean = tmp_path / "clean"
     ev.evaluate(cfg_for(clean))
     runs_written = []
-    real = store.pq.write_table
+    real = store._write_parquet
 
     def flaky(table, where, **kw):
         folder = Path(where).parent.parent.name
@@ -120,10 +120,10 @@ def test_a_write_failing_between_chunks_keeps_the_chunks_before_it(tmp_path, mon
         return real(table, where, **kw)
 
     root = tmp_path / "store"
-    monkeypatch.setattr(store.pq, "write_table", flaky)
+    monkeypatch.setattr(store, "_write_parquet", flaky)
     with pytest.raises(store.StoreWriteError, match="No space left on device"):
         ev.evaluate(cfg_for(root))
-    monkeypatch.setattr(store.pq, "write_table", real)
+    monkeypatch.setattr(store, "_write_parquet", real)
     assert _counts(root, "c") == (3, 3, 12, 12)  # the first chunk only
     assert store.scan(root, "series", "c").collect()["run_id"].n_unique() == 3
     assert not list(root.rglob("*.tmp"))

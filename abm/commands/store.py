@@ -37,12 +37,13 @@ def register() -> None:
 
 
 def _root(cfg: StoreAdminConfig):
+    """The store root, recognised as a store (abm.store_admin.recognise) before any verb touches it."""
     from pathlib import Path
 
-    root = Path(cfg.store.root)
-    if not root.is_dir():
+    root = Path(str(cfg.store.root))
+    if str(cfg.store.root).strip() and not root.is_dir():
         raise ConfigError("store.root", cfg.store.root, "must be an existing store folder")
-    return root
+    return store_admin.recognise(cfg.store.root)
 
 
 def store_command(cfg: StoreAdminConfig) -> int:
@@ -54,16 +55,28 @@ def store_command(cfg: StoreAdminConfig) -> int:
         return 0
     if cfg.action == "verify":
         t0 = time.perf_counter()
-        problems = store_admin.verify(root, full=cfg.full)
+        notes: list[str] = []
+        problems = store_admin.verify(root, full=cfg.full, notes=notes)
         for p in problems:
             print(p.line(root))
+        unchecked = [n for n in notes if n.startswith("no checksum")]
+        for n in notes:
+            if not n.startswith("no checksum"):
+                print(n)
+        if unchecked:  # not a problem: parts of an abm before checksums, read in full instead
+            print(f"no checksum: {len(unchecked)} part(s) written before parts carried one (read in full instead)")
         n = len(store.part_files(root, "runs")) if store.table_dir(root, "runs").is_dir() else 0
         print(f"abm store verify: {len(problems)} problem(s) in {str(root)!r} ({time.perf_counter() - t0:.1f} s"
               f"{', footers only' if not cfg.full else ''}; {n} runs parts)"
               + ("; `abm store repair` moves the bad files to _quarantine/" if problems else ""))
         return 1 if problems else 0
     if cfg.action == "repair":
-        qdir, moved, left = store_admin.repair(root)
+        try:
+            qdir, moved, left = store_admin.repair(root)
+        except KeyboardInterrupt:
+            print("abm store repair: interrupted; what was moved is listed in _quarantine/*/NOTE.md; run it again "
+                  "to finish", file=sys.stderr)
+            return 130
         for prob, files in moved:
             print(f"moved {prob.line(root)}" + (f" (+{len(files) - 1} files of its batch)" if len(files) > 1 else ""))
         for prob in left:
@@ -78,7 +91,12 @@ def store_command(cfg: StoreAdminConfig) -> int:
     if not cfg.grace_s >= 0:
         raise ConfigError("grace_s", cfg.grace_s, "must be >= 0 seconds")
     t0 = time.perf_counter()
-    results = store_admin.compact(root, cfg.campaign, target_rows=cfg.target_rows, grace_s=cfg.grace_s)
+    try:
+        results = store_admin.compact(root, cfg.campaign, target_rows=cfg.target_rows, grace_s=cfg.grace_s)
+    except KeyboardInterrupt:  # every step of a compaction is atomic: the store reads as before or compacted
+        print(f"abm store compact: interrupted; campaign {cfg.campaign!r} reads as before or as compacted "
+              "(every run once); run the same command again to finish", file=sys.stderr)
+        return 130
     for r in results:
         print(f"{r.table:<11} parts {r.parts_before:>6} -> {r.parts_after:<4} rows {r.rows_before:>10} -> "
               f"{r.rows_after:<10} {r.seconds:6.2f} s")
