@@ -172,7 +172,7 @@ def _scan(root: Path, full: bool, campaign: str | None, notes: list[str]) -> _Sc
                 continue
             if sub.is_symlink() and not store.inside(root, sub):
                 problems.append(Problem("link_out", sub, f"a link out of the store (to {os.path.realpath(sub)!r}); "
-                                        "never followed, left alone", table))
+                                        "never followed, left alone", table, sub.name.split("=", 1)[-1]))
                 continue
             if not (sub.is_dir() and sub.name.startswith("campaign=")):
                 problems.append(Problem("foreign", sub, f"not a campaign folder of table {table!r}", table))
@@ -206,8 +206,10 @@ def _scan(root: Path, full: bool, campaign: str | None, notes: list[str]) -> _Sc
             elif p.compaction and (p.campaign, p.compaction["id"]) not in complete:
                 problems.append(Problem("unfinished_compaction", p.path, "part of a compaction that did not finish; "
                                         "ignored by readers", table, p.campaign))
-        if table in RUN_TABLES and table != "runs":
-            committed = _committed(good["runs"])
+        if table in RUN_TABLES and table != "runs":  # a newer abm's runs part commits its batch too
+            committed = _committed(good["runs"]) | {
+                (p.campaign, m.group(1)) for p in problems if p.kind == "newer" and p.table == "runs"
+                and (m := store._PART_RE.match(p.path.name))}
             kept = []
             for p in vis:
                 if p.batch is not None and (p.campaign, p.batch) not in committed:
@@ -220,15 +222,19 @@ def _scan(root: Path, full: bool, campaign: str | None, notes: list[str]) -> _Sc
         visible[table] = vis
         if table == "runs":
             problems += _duplicates(root, vis)
-    problems += _incomplete(root, visible)
+    # a table or campaign folder that is not followed hides rows: its runs are not judged incomplete
+    blind = {p.campaign or "*" for p in problems if p.kind == "link_out" and p.table in RUN_TABLES}
+    problems += _incomplete(root, visible, blind)
     return _Scan(problems, good, visible)
 
 
-def _incomplete(root: Path, visible: dict[str, list[store.Part]]) -> list[Problem]:
+def _incomplete(root: Path, visible: dict[str, list[store.Part]], blind: set[str]) -> list[Problem]:
     """Stored runs with rows missing from `robots` (a run has n_robots of them) or `decisions` (as many
     as its robots' n_decisions add up to): what a lost part that held many runs leaves behind."""
     out = []
-    camps = sorted({p.campaign for p in visible.get("runs", [])})
+    if "*" in blind:
+        return []
+    camps = sorted({p.campaign for p in visible.get("runs", [])} - blind)
     for camp in camps:
         runs = (store.frame_of([p for p in visible["runs"] if p.campaign == camp], "runs")
                 .select("run_id", "n_robots").unique("run_id"))
@@ -413,7 +419,7 @@ def repair(root: str | os.PathLike) -> tuple[Path | None, list[tuple[Problem, li
         try:
             with admin_lock(root, camp, "repair"):
                 probs = verify(root, campaign=camp)  # again, under the locks: a writer may have committed meanwhile
-                done: set[Path] = set()
+                done: set[Path] = {p.path for p in probs if p.kind == "newer"}  # a newer abm's: never moved
                 for prob in sorted(probs, key=lambda p: p.kind == "incomplete_runs"):
                     _settle(root, q, prob, moved, left, done)
         except CompactionBusy as exc:
@@ -464,7 +470,7 @@ def _settle(root: Path, q: _Quarantine, prob: Problem, moved: list, left: list, 
         files = _take_out_incomplete(root, q, prob.campaign)
         moved.append((prob, files))
         return
-    if prob.path in done:
+    if prob.path in done and prob.kind != "newer":
         return
     files = [prob.path]
     if prob.kind == "duplicate":
