@@ -8,12 +8,11 @@ from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 
 import hydra
-import polars as pl
 from tqdm import tqdm
 
 from abm import api, hydra_conf, store
 from abm.config import RunConfig
-from abm.summary import format_summary, run_summary
+from abm.summary import RunningSummary, format_summary
 
 hydra_conf.register()
 
@@ -40,7 +39,7 @@ def run(cfg: RunConfig) -> dict:
     store.check_writable(cfg.store.root)
     t0 = time.perf_counter()
     again = 0
-    collected: dict[str, list[pl.DataFrame]] = {"runs": [], "robots": []}
+    running = RunningSummary()  # the summary's aggregates, not every run's rows: memory stays flat
     bs = int(cfg.sim.batch_size)
     label = f"{cfg.controller.name} {'u+' if cfg.controller.feedback else 'u-'} f={cfg.arena.fill_ratio:g}"
 
@@ -53,8 +52,7 @@ def run(cfg: RunConfig) -> dict:
     def collect(fut) -> None:
         nonlocal again
         runs_df, robots_df, skipped = fut.result()
-        collected["runs"].append(runs_df)
-        collected["robots"].append(robots_df)
+        running.add(runs_df, robots_df)
         again += skipped
 
     pending: deque = deque()  # at most one batch written while the next one runs
@@ -72,9 +70,7 @@ def run(cfg: RunConfig) -> dict:
         while pending:
             collect(pending.popleft())
     wall = time.perf_counter() - t0
-    runs = pl.concat(collected["runs"])
-    robots = pl.concat(collected["robots"])
-    summary = run_summary(runs, robots)
+    summary = running.result()
     print(format_summary(summary, wall))
     print(f"store: {cfg.store.root} (campaign={cfg.campaign})"
           + (f"; {again} of these runs were stored before and were not written again" if again else ""))
