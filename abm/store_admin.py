@@ -1,16 +1,25 @@
 """Looking after a results store: info, verify, repair, compact (the `abm store` verb).
 
+Every verb first recognises the root as a store (`recognise`: the marker `abm-store.json`, or only
+store folders in it) and works on a store whose every part is bad.
+
 - `info`: per table and campaign, the rows, runs, parts, bytes and schema versions a reader sees.
-- `verify`: reads every part in full; lists unreadable (truncated, not Parquet), foreign and newer
-  files, duplicate run ids, and the leftovers that readers ignore (parts of a batch whose writer
-  died before its commit, of an unfinished compaction, parts a finished compaction superseded,
+- `verify`: checks every part's checksum and reads it in full with the store's reader; lists
+  unreadable (zero-byte, truncated, not Parquet), corrupt (checksum), foreign, retyped and newer
+  files, links out of the store, duplicate run ids, stored runs that lack robots or decisions rows,
+  and the leftovers that readers ignore (parts of a batch whose writer died before its commit or
+  whose runs part is bad, of an unfinished compaction, parts a finished compaction superseded,
   stale temporaries).
-- `repair`: moves every bad or left-over file to `<root>/_quarantine/<stamp>/` (same relative
-  path) with a `NOTE.md` saying why; never deletes. Parts of a newer abm are left where they are.
+- `repair`: per campaign, under the compaction lock and the writers' lock, moves every bad or
+  left-over file to `<root>/_quarantine/<stamp>/` (same relative path) with the whole batch of a
+  bad part (runs first: its runs are then not stored, and a resume runs them again), and takes
+  runs with missing rows out of every table; a `NOTE.md` lists each move before it is made; never
+  deletes, never moves what is outside the table folders. Parts of a newer abm stay where they are.
 - `compact`: rewrites a campaign's parts of each table into few large ones, keeping one copy of
   every run. The new parts carry the list of parts they supersede; readers switch to them when the
   last one is renamed into place, so a kill at any moment leaves a readable store with no run lost
-  or doubled. Superseded parts are deleted after the switch (a later compaction finishes that).
+  or doubled. Superseded parts are deleted after the switch (a later compaction finishes that); a
+  campaign already compacted is left as it is.
 """
 
 from __future__ import annotations
