@@ -15,11 +15,12 @@ from collections.abc import Sequence
 import numpy as np
 import polars as pl
 
-from abm import patterns, validate
+from abm import validate
+from abm.world import patterns
 from abm.config import ControllerConfig
 from abm.engine import BatchResult, simulate
-from abm.results import result_tables
-from abm.scenario import Scenario
+from abm.store.results import result_tables
+from abm.world.scenario import Scenario
 from abm.versions import MODEL_VERSION
 
 # What a run's id hashes (README "Results store"). A run's id depends only on what changes its outcome:
@@ -145,7 +146,7 @@ def check(cfg, controllers: Sequence[ControllerConfig] | None = None) -> None:
 
 def check_placements(cfg, seeds: Sequence[int]) -> None:
     """Draw every seed's initial poses now, so an impossible swarm fails before any run."""
-    from abm.scenario import initial_poses
+    from abm.world.scenario import initial_poses
 
     sc = Scenario.from_config(cfg)
     for s in seeds:
@@ -160,7 +161,7 @@ def simulate_config(cfg, seeds: Sequence[int], controllers: Sequence[ControllerC
     check(cfg, controllers[:1] if len({id(c) for c in controllers}) == 1 else controllers)
     sc = Scenario.from_config(cfg)
     every = 0 if series_every_s is None else max(1, int(round(series_every_s / cfg.sim.dt_s)))
-    # the engine scores each run against its own ground truth (abm.scenario.correct_decisions)
+    # the engine scores each run against its own ground truth (abm.world.scenario.correct_decisions)
     return simulate(sc, controllers, seeds, series_every_steps=every, record_readings=record_readings,
                     msg_capacity=msg_capacity, threads=cfg.sim.threads if threads is None else threads)
 

@@ -1,7 +1,7 @@
 """Typed configuration schemas (plain dataclasses) for every config group.
 
 These are the only config objects in the package. The CLI registers them with Hydra's
-ConfigStore (see `abm.hydra_conf`); the engine never sees them: `abm.scenario` turns them into
+ConfigStore (see `abm.hydra_conf`); the engine never sees them: `abm.world.scenario` turns them into
 arrays. Defaults are the SPEC's `chiu2023` values.
 """
 
@@ -25,7 +25,7 @@ class ArenaConfig:
     pattern: str = "random"
     margin_m: float = 0.05  # initial centres are drawn on [margin, size - margin]^2
     colour_flip_prob: float = 0.0  # optional colour-sensor noise
-    # pattern parameters (abm.patterns), each read only by its pattern
+    # pattern parameters (abm.world.patterns), each read only by its pattern
     block_side_tiles: int = 4  # blocks: mean patch side
     stripe_width_tiles: int = 4  # stripes: width of a white stripe
     stripe_orientation: str = "vertical"  # stripes: vertical (parallel to y) | horizontal
@@ -145,14 +145,14 @@ class BenchConfig:
     duration_s: float = 3600.0
     reference_duration_s: float = 20.0
     out_dir: str = "outputs/bench"
-    # scaling section (abm.bench_scaling): one PSO iteration's batch (15 particles x 10 seeds) on
+    # scaling section (abm.bench.scaling): one PSO iteration's batch (15 particles x 10 seeds) on
     # executor=local vs executor=dask (LocalCluster), scaling_workers single-threaded workers each
     scaling: bool = True
     scaling_runs: int = 150
     scaling_duration_s: float = 3600.0
     scaling_workers: int = 2
     scaling_repeat: int = 2  # best of this many timings of local and of dask
-    swarm_sizes: list[int] = field(default_factory=lambda: [4, 100, 1000, 10_000])  # [] to skip (abm.bench_swarm)
+    swarm_sizes: list[int] = field(default_factory=lambda: [4, 100, 1000, 10_000])  # [] to skip (abm.bench.swarm)
     # decision strategies timed on the canonical scenario (their defaults, the empirical walk); null: every
     # registered one (installed plug-ins included); [] to skip
     strategies: Optional[list[str]] = None

@@ -12,13 +12,13 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from abm import kernel as K
-from abm import kernel_async as KA
+from abm.kernels import stepped as K
+from abm.kernels import events as KA
 from abm.config import ControllerConfig
-from abm.fitness import fitness_from_log
+from abm.world.fitness import fitness_from_log
 from abm import strategies
 from abm.strategies.interface import kernel_hooks
-from abm.scenario import (Scenario, controller_arrays, correct_decisions, initial_poses, run_key, strategy_arrays,
+from abm.world.scenario import (Scenario, controller_arrays, correct_decisions, initial_poses, run_key, strategy_arrays,
                           tile_pattern)
 
 

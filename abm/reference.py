@@ -19,11 +19,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.special import betainc as scipy_betainc
 
-from abm import rng, strategies
+from abm import strategies
+from abm.kernels import rng
 from abm.engine import BatchResult
-from abm.fitness import robot_fitness
-from abm.scenario import Scenario, initial_poses, run_key, tile_pattern
-from abm.sensing import ray_distance_m
+from abm.world.fitness import robot_fitness
+from abm.world.scenario import Scenario, initial_poses, run_key, tile_pattern
+from abm.kernels.sensing import ray_distance_m
 
 RW, CA, PAUSE, OBS, SEND, PULL, CHECK = "RW", "CA", "PAUSE", "OBS", "SEND", "PULL", "CHECK"
 STATE_ID = {RW: 0, CA: 1, PAUSE: 2, OBS: 3, SEND: 4, PULL: 5, CHECK: 6}
@@ -318,7 +319,7 @@ class ReferenceRun:
 
 def compare_with_kernel(ref: ReferenceRun, res: BatchResult, b: int = 0) -> list[str]:
     """Differences between the reference and row b of a kernel result (empty list: identical)."""
-    from abm import kernel as K
+    from abm.kernels import stepped as K
 
     diffs = []
     ri, rf = res.robot_int[b], res.robot_float[b]

@@ -10,7 +10,7 @@ rerun's own bookkeeping: chunk ids and row ids (time-based TUIDs), hence the byt
 
 Entity layout (metres, the arena's own frame; rerun's 2D view draws +y downwards):
   arena/tiles           static Boxes2D, one per tile, coloured by the tile (black / white): the run's
-                        surface, whatever its pattern (abm.scenario.surface)
+                        surface, whatever its pattern (abm.world.scenario.surface)
   arena/walls           static LineStrips2D, the four inner wall faces
   robots/<i>/body       Points2D, body radius, coloured by the robot's decision, label "<i> <STATE>"
   robots/<i>/heading    Arrows2D from the centre along the heading (one body diameter)
@@ -21,7 +21,7 @@ Entity layout (metres, the arena's own frame; rerun's 2D view draws +y downwards
   radio/delivered       TextLog at each delivery step, one row per receiver
   events/decisions      TextLog at each new decision (first decision INFO, flip WARN)
   plots/belief/robot_<i>  Scalars, p = P(f < theta)
-  plots/state/robot_<i>   Scalars, FSM state id (names in abm.kernel.STATE_NAMES)
+  plots/state/robot_<i>   Scalars, FSM state id (names in abm.kernels.stepped.STATE_NAMES)
   plots/coverage        Scalars, tiles sampled at least once by the swarm
   run/info              static TextDocument (markdown): run id, parameters, fitness, store check
 """
@@ -39,13 +39,16 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from abm import api, patterns, store, surface_metrics, validate
-from abm.atomic import atomic_path
-from abm import kernel as K
+from abm import api, validate
+from abm.world import patterns
+from abm import store
+from abm.world import surface_metrics
+from abm.store.atomic import atomic_path
+from abm.kernels import stepped as K
 from abm.config import ControllerConfig
 from abm.engine import BatchResult
 from abm.errors import ConfigError
-from abm.scenario import correct_decisions
+from abm.world.scenario import correct_decisions
 
 APPLICATION_ID = "abm"
 TIMELINE_STEP = "step"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from abm import patterns
+from abm.world import patterns
 from abm.config import ArenaConfig, CommsConfig, ControllerConfig, FitnessConfig, RecordConfig, RobotConfig, SimConfig
 from abm.errors import ConfigError
 

@@ -35,11 +35,11 @@ def cfg():
 def _numba_cache_warm():
     """Compile the kernels once, in this process, before any test: a fresh clone's first subprocess would
     otherwise pay the cold compile (a minute or more on a loaded 2-core machine) inside its own timeout.
-    The on-disk cache (abm.numba_cache) then serves every test process."""
+    The on-disk cache (abm.kernels.numba_cache) then serves every test process."""
     import dataclasses as dc
 
     from abm.engine import simulate
-    from abm.scenario import Scenario
+    from abm.world.scenario import Scenario
 
     sc = Scenario.from_config(make_cfg(duration_s=2.0))
     for kernel in ("events", "stepped"):

@@ -15,8 +15,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from abm.engine import simulate  # noqa: E402
-from abm.layout import R_STEPPED  # noqa: E402 - the last counter: how a kernel stepped, not a result
-from abm.scenario import Scenario  # noqa: E402
+from abm.kernels.layout import R_STEPPED  # noqa: E402 - the last counter: how a kernel stepped, not a result
+from abm.world.scenario import Scenario  # noqa: E402
 from conftest import EMPIRICAL, OPT_U_MINUS, make_cfg  # noqa: E402
 
 OUT = Path(__file__).parent / "data" / "strategy_pins.json"

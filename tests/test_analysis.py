@@ -1,4 +1,4 @@
-"""abm.analysis against a hand-made store whose statistics are computed here by hand."""
+"""abm.studies.analysis against a hand-made store whose statistics are computed here by hand."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ import pytest
 from polars.testing import assert_frame_equal
 from scipy.stats import mannwhitneyu
 
-from abm import analysis, store
+from abm.studies import analysis
+from abm import store
 from abm.config import FitnessConfig
 
 CAMPAIGN = "hand"

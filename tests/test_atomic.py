@@ -1,6 +1,6 @@
 import pytest
 
-from abm.atomic import atomic_path, write_text
+from abm.store.atomic import atomic_path, write_text
 
 
 def test_replaces_on_success(tmp_path):

@@ -4,7 +4,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.special import betainc as scipy_betainc
 
-from abm.betainc import betainc
+from abm.kernels.betainc import betainc
 
 
 @settings(max_examples=400, deadline=None)
@@ -59,7 +59,7 @@ def _bits(v):
 def test_betainc_many_is_betainc_bit_for_bit(n, x):
     """The lanes of `betainc_many` (vectorised, a lane refilled as it converges) give exactly `betainc`'s
     doubles: the series' beliefs are stored and compared bit for bit."""
-    from abm.betainc import betainc_many
+    from abm.kernels.betainc import betainc_many
     rng = np.random.default_rng(n)
     a = np.concatenate([rng.integers(1, 8000, n).astype(float) + 0.5, rng.uniform(1e-3, 5e4, n)])
     b = np.concatenate([rng.integers(1, 8000, n).astype(float) + 0.5, rng.uniform(1e-3, 5e4, n)])

@@ -7,8 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.special import betainc
 
-from abm import controller as C
-from abm import numba_cache
+from abm.kernels import controller as C
+from abm.kernels import numba_cache
 
 
 def literal_change(a, b, theta, p_c, decision):
@@ -55,9 +55,10 @@ def test_sub_gaussian_bound_holds():
 
 def test_cache_dir_changes_with_kernel_sources(tmp_path):
     for name in numba_cache.KERNEL_MODULES[:3]:
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / name).write_text("x = 1\n")
     h1 = numba_cache.source_hash(tmp_path)
-    (tmp_path / "rng.py").write_text("x = 2\n")
+    (tmp_path / "kernels" / "rng.py").write_text("x = 2\n")
     assert numba_cache.source_hash(tmp_path) != h1
     assert math.isfinite(len(h1)) and len(h1) == 16
 
@@ -66,6 +67,6 @@ def test_every_compiled_module_keys_the_cache():
     """A module with numba functions left out of KERNEL_MODULES could run stale inside a cached kernel."""
     from pathlib import Path
 
-    pkg = Path(numba_cache.__file__).parent
+    pkg = Path(numba_cache.__file__).parent.parent  # the abm package
     compiled = {str(p.relative_to(pkg)) for p in pkg.rglob("*.py") if "@njit" in p.read_text()}
     assert compiled <= set(numba_cache.KERNEL_MODULES)

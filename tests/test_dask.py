@@ -20,7 +20,9 @@ import polars as pl
 import psutil
 import pytest
 
-from abm import bench_scaling, executors, store
+from abm import executors
+from abm.bench import scaling as bench_scaling
+from abm import store
 from abm.config import BenchConfig
 from abm.errors import ConfigError
 from abm.executors import ExecutorConfig

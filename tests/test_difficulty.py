@@ -19,7 +19,10 @@ from nbclient import NotebookClient
 from nbclient.exceptions import CellExecutionError
 from scipy.stats import spearmanr
 
-from abm import analysis, api, difficulty, store
+from abm import api
+from abm.studies import analysis
+from abm.studies import difficulty
+from abm import store
 from abm.commands import evaluate as ev
 from abm.config import SimConfig, StoreConfig
 from abm.errors import ConfigError

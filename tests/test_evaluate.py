@@ -16,7 +16,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from abm import analysis, api, store
+from abm import api
+from abm.studies import analysis
+from abm import store
 from abm.commands import evaluate as ev
 from abm.config import ControllerConfig, SimConfig, StoreConfig
 from abm.errors import ConfigError

@@ -1,4 +1,4 @@
-"""abm.figures against the hand-made store of test_analysis: what is drawn equals the data."""
+"""abm.studies.figures against the hand-made store of test_analysis: what is drawn equals the data."""
 
 from __future__ import annotations
 
@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from matplotlib.collections import PathCollection
 
-from abm import analysis, figures
+from abm.studies import analysis
+from abm.studies import figures
 from abm.config import FitnessConfig
 from test_analysis import CAMPAIGN, FITNESS, TILES, build_store
 

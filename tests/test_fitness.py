@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from abm.fitness import aggregate, fitness_from_log, penalty_s, robot_fitness
+from abm.world.fitness import aggregate, fitness_from_log, penalty_s, robot_fitness
 
 P = 4000.0
 

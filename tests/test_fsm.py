@@ -5,7 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from abm import api, kernel as K
+from abm import api
+from abm.kernels import stepped as K
 from conftest import EMPIRICAL, OPT_U_MINUS, OPT_U_PLUS, make_cfg
 
 D = 50.0
@@ -155,9 +156,9 @@ def test_hysteresis_delays_and_can_block_decisions():
 def test_ca_transition_equals_the_rules_on_all_ten_noisy_readings():
     """ca_transition reads sensors 4..9 lazily (only where the first applying rule needs them, noise only where
     it can change a "< d"); its command must be ca_command's on all ten noisy readings, or -1 (back to RW)."""
-    from abm import rng
-    from abm.controller import ca_transition
-    from abm.sensing import exact_reading_mm, noisy_reading_mm, sensor_layout
+    from abm.kernels import rng
+    from abm.kernels.controller import ca_transition
+    from abm.kernels.sensing import exact_reading_mm, noisy_reading_mm, sensor_layout
 
     L = sensor_layout()
     size, radius, rng_mm = 1.0, 0.015, 150.0

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from abm import kernel as K
+from abm.kernels import stepped as K
 from abm.config import ControllerConfig
 from abm.engine import simulate
-from abm.scenario import Scenario
+from abm.world.scenario import Scenario
 from conftest import EMPIRICAL, OPT_U_MINUS, OPT_U_PLUS, make_cfg
 
 CASES = [
@@ -104,7 +104,7 @@ def test_cell_list_changes_nothing(n, kernel, radio):
     """Large swarms find neighbours through a cell list; results equal the all-pairs loops bit for bit
     (crowded: the paper's density and a denser arena, so robots sense and block each other). With
     kernel=events the cell list holds the robots' current positions and the clocks are a heap."""
-    from abm.bench_swarm import swarm_scenario
+    from abm.bench.swarm import swarm_scenario
 
     cfg = make_cfg(**RADIOS[radio])
     for sc in (swarm_scenario(cfg, n, 60.0), Scenario.from_config(make_cfg(duration_s=60.0, robot={"n": n}, **RADIOS[radio]))):

@@ -9,7 +9,8 @@ import sys
 import polars as pl
 from hydra import compose, initialize_config_dir
 
-from abm import cli, store
+from abm import cli
+from abm import store
 from abm.commands import run as _run  # noqa: F401 - registers the run schemas
 
 ABM = [sys.executable, "-c", "from abm.cli import main; main()"]

@@ -15,7 +15,8 @@ import numpy as np
 import polars as pl
 import pytest
 
-from abm import cli, store
+from abm import cli
+from abm import store
 from abm.pso import checkpoint, core
 from abm.pso.config import ExecutorConfig, named_bounds
 from abm.pso.executor import InlineExecutor, evaluate_batched, make_executor

@@ -1,4 +1,4 @@
-"""Tile patterns (abm.patterns): the default `random` surface is bit-identical to the code before patterns existed."""
+"""Tile patterns (abm.world.patterns): the default `random` surface is bit-identical to the code before patterns existed."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import hashlib
 
 import pytest
 
-from abm.scenario import Scenario, tile_pattern
+from abm.world.scenario import Scenario, tile_pattern
 from conftest import make_cfg
 
 # sha256 over the white arrays (uint8, row-major) of seeds 0..19, computed by the code of commit 4276672
@@ -39,10 +39,11 @@ import math  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy import ndimage, stats  # noqa: E402
 
-from abm import api, cli, patterns  # noqa: E402
+from abm import api, cli  # noqa: E402
+from abm.world import patterns
 from abm.config import ArenaConfig  # noqa: E402
 from abm.errors import ConfigError  # noqa: E402
-from abm.scenario import correct_decisions, surface  # noqa: E402
+from abm.world.scenario import correct_decisions, surface  # noqa: E402
 
 EXACT = ["random", "blocks:1", "blocks:3", "blocks:8", "stripes:1", "stripes:4",
          "stripes:width=3,orientation=horizontal"]
@@ -91,7 +92,7 @@ def test_bernoulli_tiles_are_independent_with_probability_f():
 
 
 def test_blocks_cluster_more_as_their_side_grows():
-    from abm import surface_metrics as M
+    from abm.world import surface_metrics as M
 
     def mean_patch(entry):
         return np.mean([M.patches(surface(_arena(entry), s))[1] for s in range(30)])
@@ -299,8 +300,8 @@ def test_run_ids_hash_only_the_parameters_the_pattern_reads(tmp_path):
 # ------------------------------------------------------------------------------------------------ ground truth
 
 def test_bernoulli_runs_are_judged_by_their_own_surface():
-    from abm import kernel as K
-    from abm.fitness import robot_fitness
+    from abm.kernels import stepped as K
+    from abm.world.fitness import robot_fitness
 
     cfg = make_cfg(30.0, arena={"pattern": "bernoulli", "fill_ratio": 0.52})
     seeds = list(range(12))
@@ -325,7 +326,7 @@ def test_bernoulli_runs_are_judged_by_their_own_surface():
 
 
 def test_exact_patterns_keep_the_nominal_truth_of_spec_1():
-    from abm.scenario import Scenario, tile_pattern
+    from abm.world.scenario import Scenario, tile_pattern
 
     # 5 x 5 tiles at f = 0.5: ceil(12.5) = 13 white tiles, yet SPEC 1's truth (white iff f > 0.5) is black
     sc = Scenario.from_config(make_cfg(arena={"tiles": 5, "fill_ratio": 0.5}))

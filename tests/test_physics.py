@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from abm import api, kernel as K
+from abm import api
+from abm.kernels import stepped as K
 from conftest import EMPIRICAL, OPT_U_MINUS, make_cfg
 
 DT = 0.008

@@ -20,7 +20,9 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 import abm.hydra_conf
-from abm import api, cli, schemas, store, strategies
+from abm import api, cli, strategies
+from abm.store import schemas
+from abm import store
 from abm.config import T_A_STEPS, T_S_STEPS, ControllerConfig
 from abm.errors import ConfigError
 from abm.pso import checkpoint, core, history

@@ -6,7 +6,7 @@ import pytest
 
 from abm.config import ControllerConfig
 from abm.engine import simulate
-from abm.scenario import Scenario
+from abm.world.scenario import Scenario
 from conftest import EMPIRICAL, OPT_U_MINUS, OPT_U_PLUS, make_cfg
 from reference import ReferenceRun, compare_with_kernel
 

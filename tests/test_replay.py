@@ -15,11 +15,12 @@ import pyarrow.compute  # noqa: F401  (pa.compute)
 import pytest
 from rerun.chunk import RrdReader
 
-from abm import api, replay, store
-from abm import kernel as K
+from abm import api, replay
+from abm import store
+from abm.kernels import stepped as K
 from abm.config import RunConfig
 from abm.errors import ConfigError
-from abm.sensing import sensor_layout
+from abm.kernels.sensing import sensor_layout
 
 ABM = str(Path(sys.executable).with_name("abm"))
 ROW_ID = "rerun.controls.RowId"
@@ -238,8 +239,8 @@ def test_same_run_twice_same_content(tmp_path):
 ])
 def test_the_tiles_are_the_runs_own_surface(tmp_path, arena):
     """Issue 17: a replay draws the run's pattern and matches the run stored with that pattern."""
-    from abm import patterns
-    from abm.scenario import surface
+    from abm.world import patterns
+    from abm.world.scenario import surface
 
     cfg = _cfg(tmp_path, seed=6, duration_s=20.0)
     cfg.arena = dataclasses.replace(cfg.arena, **arena)

@@ -4,7 +4,7 @@ import numpy as np
 from numba import njit, prange, uint64
 from scipy import stats
 
-from abm import rng
+from abm.kernels import rng
 
 
 def test_numba_and_python_streams_agree():

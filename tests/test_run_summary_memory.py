@@ -6,7 +6,7 @@ import polars as pl
 import pytest
 
 from abm import api
-from abm.summary import RunningSummary, run_summary
+from abm.studies.summary import RunningSummary, run_summary
 from conftest import make_cfg
 
 

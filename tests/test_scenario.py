@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from abm.errors import ConfigError
-from abm.scenario import Scenario, initial_poses, tile_pattern
+from abm.world.scenario import Scenario, initial_poses, tile_pattern
 from conftest import make_cfg
 
 
@@ -56,7 +56,7 @@ def test_seed_fixes_pattern_and_poses():
 
 
 def test_sequential_placement_for_large_swarms():
-    from abm.bench_swarm import swarm_scenario
+    from abm.bench.swarm import swarm_scenario
 
     sc = swarm_scenario(make_cfg(), 1000, 10.0)
     assert sc.arena.tiles == 253 and sc.arena.size_m == 253 * 0.0625  # conf/swarm/n1000.yaml

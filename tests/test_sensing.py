@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from abm.sensing import SENSOR_TABLE, exact_reading_mm, front_offset_m, ray_distance_m, sensor_layout
+from abm.kernels.sensing import SENSOR_TABLE, exact_reading_mm, front_offset_m, ray_distance_m, sensor_layout
 
 L, R, RANGE = 1.0, 0.015, 150.0
 FAR = np.array([10.0]), np.array([10.0])  # another robot far outside the arena

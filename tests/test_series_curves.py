@@ -1,4 +1,4 @@
-"""Figure 5's curves (abm.series_curves): the one-pass kernel, the numpy reference and plain Python agree."""
+"""Figure 5's curves (abm.studies.series_curves): the one-pass kernel, the numpy reference and plain Python agree."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from abm import series_curves as SC
+from abm.studies import series_curves as SC
 
 N_TILES = 100
 

@@ -15,7 +15,10 @@ import polars as pl
 import pyarrow.parquet as pq
 import pytest
 
-from abm import api, schemas, store, store_admin
+from abm import api
+from abm.store import schemas
+from abm import store
+from abm.store import admin as store_admin
 from conftest import make_cfg
 
 FIXTURE = Path(__file__).parent / "data" / "store_v1"

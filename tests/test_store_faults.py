@@ -20,7 +20,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from abm import schemas, store, store_admin
+from abm.store import schemas
+from abm import store
+from abm.store import admin as store_admin
 
 ABM = str(Path(sys.executable).with_name("abm"))
 RUN = ["n_seeds=6", "sim.batch_size=2", "sim.duration_s=5", "record.series_every_s=1", "progress=false"]

@@ -17,7 +17,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from abm import analysis, api, schemas, store
+from abm import api
+from abm.studies import analysis
+from abm.store import schemas
+from abm import store
 from abm.config import RunConfig
 from abm.versions import MODEL_VERSION
 

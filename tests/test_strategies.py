@@ -16,10 +16,10 @@ import pytest
 from omegaconf import OmegaConf
 
 from abm import api, strategies
-from abm import kernel as K
-from abm.controller import SIDE_NONE
+from abm.kernels import stepped as K
+from abm.kernels.controller import SIDE_NONE
 from abm.engine import simulate
-from abm.scenario import Scenario
+from abm.world.scenario import Scenario
 from abm.strategies import dmmd, interface, opinion
 from conftest import EMPIRICAL, OPT_U_MINUS, OPT_U_PLUS, make_cfg
 from reference import ReferenceRun, compare_with_kernel

@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 from abm import api, strategies
-from abm import kernel as K
+from abm.kernels import stepped as K
 from abm.engine import simulate
 from abm.errors import ConfigError
-from abm.scenario import Scenario
+from abm.world.scenario import Scenario
 from abm.strategies.interface import kernel_hooks
 from conftest import EMPIRICAL, make_cfg
 from reference import ReferenceRun, compare_with_kernel

@@ -18,7 +18,9 @@ from nbclient import NotebookClient
 from omegaconf import OmegaConf
 from scipy.stats import binomtest
 
-from abm import hydra_conf, store, strategies, strategy_study
+from abm import hydra_conf, strategies
+from abm import store
+from abm.studies import strategy_study
 from abm.commands import evaluate as ev
 from abm.errors import ConfigError
 
@@ -70,7 +72,7 @@ def test_wilson_interval_covers_like_the_exact_one():
 def test_the_figure_draws_cells_whose_exit_probability_is_0_or_1(tmp_path):
     """`abm evaluate grid=strategies n_seeds=10` ended in a traceback ('yerr' must not contain negative values)
     when a cell's exit probability was 0 or 1 and its interval missed it by a rounding error."""
-    from abm import strategy_figures
+    from abm.studies import strategy_figures
 
     rows = []
     for f, k in ((0.40, 0), (0.48, 3), (0.60, 10)):

@@ -1,4 +1,4 @@
-"""Difficulty metrics (abm.surface_metrics) on hand-made grids with known values, against direct formulas,
+"""Difficulty metrics (abm.world.surface_metrics) on hand-made grids with known values, against direct formulas,
 and Moran's I of uniform random surfaces against its expectation and variance under randomization
 (Cliff & Ord 1981); stored metrics equal those of the regenerated surface."""
 
@@ -10,10 +10,11 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from abm import api, patterns
-from abm import surface_metrics as M
+from abm import api
+from abm.world import patterns
+from abm.world import surface_metrics as M
 from abm.config import ArenaConfig
-from abm.scenario import run_surface, surface
+from abm.world.scenario import run_surface, surface
 from conftest import make_cfg
 
 

@@ -8,11 +8,12 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from abm import hydra_conf, scenario
-from abm import kernel as K
+from abm import hydra_conf
+from abm.world import scenario
+from abm.kernels import stepped as K
 from abm.engine import simulate
-from abm.radio import grown_queue
-from abm.scenario import SPAWN_POSES, Scenario, seed_sequence
+from abm.kernels.radio import grown_queue
+from abm.world.scenario import SPAWN_POSES, Scenario, seed_sequence
 from conftest import OPT_U_PLUS, make_cfg
 
 
@@ -75,7 +76,7 @@ def test_n10000_preset_uses_local_radio():
 
 
 def test_cell_list_query_finds_every_robot_in_range_as_robots_move():
-    from abm import cells
+    from abm.kernels import cells
 
     gen = np.random.default_rng(3)
     n = 60
@@ -94,7 +95,7 @@ def test_cell_list_query_finds_every_robot_in_range_as_robots_move():
 
 
 def test_clock_heap_root_is_the_lowest_clock_lowest_index_first():
-    from abm import schedule
+    from abm.kernels import schedule
 
     gen = np.random.default_rng(5)
     n = 37
@@ -116,7 +117,7 @@ def test_clock_heap_root_is_the_lowest_clock_lowest_index_first():
 def test_event_kernel_runs_large_swarms_exactly(n, range_m, duration_s):
     """The event kernel's heap of clocks and cell list of current positions at swarm sizes the unit
     tests elsewhere do not reach: bit-identical to the stepped kernel (its own cell list)."""
-    from abm.bench_swarm import swarm_scenario
+    from abm.bench.swarm import swarm_scenario
     from test_kernels import _assert_same
 
     sc = swarm_scenario(make_cfg(), n, duration_s, range_m)
@@ -136,7 +137,7 @@ def test_swarm_presets_radio():
 
 
 def test_bench_swarm_sizes_rows(monkeypatch):
-    from abm import bench_swarm
+    from abm.bench import swarm as bench_swarm
     from abm.config import ControllerConfig
 
     monkeypatch.setattr(bench_swarm, "SWARM_MIN_ROBOT_STEPS", 1000)

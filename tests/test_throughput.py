@@ -5,7 +5,9 @@ and thread-scaling sections."""
 import pyarrow.parquet as pq
 import pytest
 
-from abm import api, bench, store
+from abm import api
+from abm import bench
+from abm import store
 from abm.commands import run as run_cmd
 from abm.config import BenchConfig, RecordConfig, StoreConfig
 from abm.errors import ConfigError

@@ -15,7 +15,9 @@ hydra_conf.register()
 
 @hydra.main(version_base=None, config_path=hydra_conf.CONF_DIR, config_name="bench")
 def main(cfg) -> None:
-    from abm import bench, bench_scaling, validate
+    from abm import validate
+    from abm import bench
+    from abm.bench import scaling as bench_scaling
 
     b = hydra_conf.to_object(cfg)
     run_cfg = RunConfig(arena=b.arena, robot=b.robot, comms=b.comms, sim=b.sim, fitness=b.fitness)

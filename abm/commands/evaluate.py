@@ -1,6 +1,6 @@
 """`abm evaluate`: the paper's evaluation grid (SPEC 9) into the results store, then its summary and figures.
 
-A grid is groups ("<u-|u+>/<controller preset>") x surfaces (`grid.patterns`, labels of abm.patterns;
+A grid is groups ("<u-|u+>/<controller preset>") x surfaces (`grid.patterns`, labels of abm.world.patterns;
 empty: the arena's own) x fill ratios x seeds, all of one duration. Every
 run's id is the engine's hash of its effective config and seed, so a campaign is resumable: runs
 already in the store are skipped, the rest are simulated in chunks of at most `sim.batch_size` runs
@@ -10,7 +10,7 @@ task completes (in a writer thread, while the next chunks compute), `runs` last.
 A kill loses at most the chunks in flight; a lost Dask worker loses nothing (its tasks are re-run
 elsewhere, and workers never write). The summary (`summary.md`, `summary.parquet`) and the figures
 are then made from the store only, into `<out_dir>/<campaign>/`; a grid with `difficulty: true`
-(conf/grid/difficulty.yaml) also gets the difficulty study (abm.difficulty: difficulty.md / .parquet,
+(conf/grid/difficulty.yaml) also gets the difficulty study (abm.studies.difficulty: difficulty.md / .parquet,
 rank correlations, figures against each surface metric and a gallery of example surfaces).
 """
 
@@ -31,7 +31,10 @@ import hydra
 from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
-from abm import analysis, api, executors, hydra_conf, patterns, store, validate
+from abm import api, executors, hydra_conf, validate
+from abm.studies import analysis
+from abm.world import patterns
+from abm import store
 from abm import config as C
 from abm.errors import ConfigError
 from abm.executors import ExecutorConfig
@@ -48,11 +51,11 @@ class GridConfig:
     groups: list[str] = field(default_factory=lambda: [
         "u-/empirical", "u-/optimized_u_minus", "u+/empirical", "u+/optimized_u_plus"])
     fill_ratios: list[float] = field(default_factory=lambda: [0.40, 0.48, 0.52, 0.60])
-    # surfaces, as abm.patterns labels ("random", "blocks:4", "stripes:width=2,orientation=horizontal"),
+    # surfaces, as abm.world.patterns labels ("random", "blocks:4", "stripes:width=2,orientation=horizontal"),
     # parameters not given taken from arena.*; empty: the arena's own surface (arena.pattern and its parameters)
     patterns: list[str] = field(default_factory=list)
-    difficulty: bool = False  # also report the difficulty study (abm.difficulty)
-    strategies: bool = False  # also report the strategies study (abm.strategy_study)
+    difficulty: bool = False  # also report the difficulty study (abm.studies.difficulty)
+    strategies: bool = False  # also report the strategies study (abm.studies.strategy_study)
 
 
 @dataclass
@@ -86,7 +89,7 @@ class Job:
     seed: int
     controller: C.ControllerConfig
     run_id: str
-    surface: str = "random"  # abm.patterns label
+    surface: str = "random"  # abm.world.patterns label
 
 
 def group_controller(label, base: C.ControllerConfig, robot: C.RobotConfig) -> C.ControllerConfig:
@@ -313,7 +316,7 @@ def simulate(cfg: EvaluateConfig, jobs: list[Job], executor: Executor | None = N
     return len(todo)
 
 
-REPORT_MODULES = ("scipy.stats", "abm.figures")  # matplotlib and scipy.stats: over a second of imports
+REPORT_MODULES = ("scipy.stats", "abm.studies.figures")  # matplotlib and scipy.stats: over a second of imports
 
 
 def preload_report_modules() -> threading.Thread:
@@ -338,19 +341,21 @@ def report(cfg: EvaluateConfig, jobs: list[Job]) -> Path:
     title = (f"abm evaluate — campaign {cfg.campaign}: {summary['n_runs'].sum()} runs of "
              f"{cfg.sim.duration_s:g} s, seeds {cfg.seed}..{cfg.seed + cfg.n_seeds - 1}")
     analysis.write_summary(summary, out, title=title)
-    from abm import figures
+    from abm.studies import figures
 
     paths = figures.save_figures(cfg.store.root, cfg.campaign, out, fitness=cfg.fitness,
                                  n_tiles=cfg.arena.tiles ** 2, run_ids=ids)
     if cfg.grid.difficulty:
-        from abm import difficulty, difficulty_figures
+        from abm.studies import difficulty
+        from abm.studies import difficulty_figures
 
         study = difficulty.study(cfg.store.root, cfg.campaign, n_boot=cfg.n_boot, seed=cfg.boot_seed, run_ids=ids)
         print(difficulty.format_study(study, per_cell=False), flush=True)
         difficulty.write_study(study, out, title=f"Difficulty study — campaign {cfg.campaign}")
         paths.update(difficulty_figures.save_figures(study, out, cfg.store.root, cfg.campaign, run_ids=ids))
     if cfg.grid.strategies:
-        from abm import strategy_figures, strategy_study
+        from abm.studies import strategy_figures
+        from abm.studies import strategy_study
 
         table = strategy_study.study(cfg.store.root, cfg.campaign, n_boot=cfg.n_boot, seed=cfg.boot_seed, run_ids=ids)
         print(strategy_study.format_study(table), flush=True)

@@ -10,9 +10,10 @@ from concurrent.futures import ThreadPoolExecutor
 import hydra
 from tqdm import tqdm
 
-from abm import api, hydra_conf, store
+from abm import api, hydra_conf
+from abm import store
 from abm.config import RunConfig
-from abm.summary import RunningSummary, format_summary
+from abm.studies.summary import RunningSummary, format_summary
 
 hydra_conf.register()
 

@@ -1,4 +1,4 @@
-"""`abm store <info|verify|repair|compact>`: look after a results store (abm.store_admin).
+"""`abm store <info|verify|repair|compact>`: look after a results store (abm.store.admin).
 
 Exit 0 when done (verify: when the store has no problem), 1 when verify finds problems or repair
 leaves some, 2 on bad input.
@@ -15,7 +15,9 @@ import hydra
 from hydra.core.config_store import ConfigStore
 
 from abm import config as C
-from abm import hydra_conf, store, store_admin
+from abm import hydra_conf
+from abm import store
+from abm.store import admin as store_admin
 from abm.errors import ConfigError
 
 ACTIONS = ("info", "verify", "repair", "compact")
@@ -37,7 +39,7 @@ def register() -> None:
 
 
 def _root(cfg: StoreAdminConfig):
-    """The store root, recognised as a store (abm.store_admin.recognise) before any verb touches it."""
+    """The store root, recognised as a store (abm.store.admin.recognise) before any verb touches it."""
     from pathlib import Path
 
     root = Path(str(cfg.store.root))

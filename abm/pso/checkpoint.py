@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from abm.atomic import atomic_path
+from abm.store.atomic import atomic_path
 from abm.errors import ConfigError
 from abm.pso.core import PSOParams, PSOState
 

@@ -21,7 +21,7 @@ import polars as pl
 from abm.pso.config import PARAM_NAMES
 from abm.pso.core import KIND_NAMES, PARTICLE, PSOState
 
-# every search parameter with a column in `pso` and `validation` (abm.schemas), in schema order
+# every search parameter with a column in `pso` and `validation` (abm.store.schemas), in schema order
 PARAM_COLUMNS = ("tau", "s", "d_mm", "h", "p_c", "explore_mean_s", "dissemination_g_s")
 
 

@@ -9,6 +9,9 @@ a registered name is left out with one line on stderr naming it and its package;
 A strategy reads its parameters from the controller config (abm.strategies.base); choosing it
 (`strategy=<name>`: conf/strategy/<name>.yaml, or the config node registered for a plug-in) sets
 `controller.strategy` and its defaults. Writing one: docs/strategies.md.
+
+Layer 2: may import abm.kernels, abm.strategies and the base modules (abm.config, abm.errors); imported by the
+kernels only through abm.strategies.interface (tests/test_layers.py).
 """
 
 from __future__ import annotations

@@ -11,8 +11,8 @@ PSO (`abm optimize`, SPEC 8) searches (tau, s, d_mm, h): h is searched in the pa
 particle 0 has h = 0, the paper's empirical p = (282, 564, 50, 0).
 """
 
-from abm.controller import SIDE_NONE, credible_change
-from abm.layout import CHECK, R_CONSUMED, RW
+from abm.kernels.controller import SIDE_NONE, credible_change
+from abm.kernels.layout import CHECK, R_CONSUMED, RW
 from abm.strategies.base import Param, Strategy
 from abm.strategies.interface import Hooks, hook, no_init, no_observe, no_receive, no_timer
 from abm.strategies.reference import RuleReference

@@ -13,8 +13,8 @@ top is kept just below it (0.999 is stricter than the paper's strictest 0.99); p
 default p_c = 0.95.
 """
 
-from abm.controller import SIDE_NONE, credible_change
-from abm.layout import CHECK, R_CONSUMED, RW
+from abm.kernels.controller import SIDE_NONE, credible_change
+from abm.kernels.layout import CHECK, R_CONSUMED, RW
 from abm.strategies import chiu2023
 from abm.strategies.base import Param, Strategy
 from abm.strategies.interface import Hooks, hook, no_init, no_observe, no_receive, no_timer

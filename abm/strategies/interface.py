@@ -51,8 +51,8 @@ from numba.core.errors import NumbaExperimentalFeatureWarning
 from numba.core.types.function_type import WrapperAddressProtocol
 from numba.experimental.function_type import _get_wrapper_address
 
-from abm import rng
-from abm.layout import R_FIRST, R_FIRST_STEP, R_LAST_STEP, R_N_DEC
+from abm.kernels import rng
+from abm.kernels.layout import R_FIRST, R_FIRST_STEP, R_LAST_STEP, R_N_DEC
 
 # numba calls its first-class function types experimental; abm's use of them is tested (tests/test_strategy_plugins.py)
 warnings.filterwarnings("ignore", category=NumbaExperimentalFeatureWarning)

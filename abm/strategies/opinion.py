@@ -37,8 +37,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, uint64
 
-from abm import rng
-from abm.layout import R_CONSUMED, RW
+from abm.kernels import rng
+from abm.kernels.layout import R_CONSUMED, RW
 from abm.strategies.base import Param
 from abm.strategies.interface import NEVER, NO_MESSAGE, exp_steps, hook, record
 from abm.strategies.reference import RuleReference

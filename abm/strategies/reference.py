@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 
-from abm import rng
+from abm.kernels import rng
 
 
 class RuleReference:

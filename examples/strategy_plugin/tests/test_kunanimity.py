@@ -15,9 +15,9 @@ from abm import strategies
 from abm.config import ControllerConfig, RunConfig
 from abm.engine import simulate
 from abm.errors import ConfigError
-from abm.layout import N_RI, R_CONSUMED, R_N_DEC
+from abm.kernels.layout import N_RI, R_CONSUMED, R_N_DEC
 from abm.reference import ReferenceRun, compare_with_kernel
-from abm.scenario import Scenario
+from abm.world.scenario import Scenario
 from abm.strategies import opinion as O
 from abm_kunanimity import kunanimity as KU
 

@@ -1,6 +1,6 @@
 """The asynchronous event kernel: every robot keeps its own clock and runs ahead alone (issue 7).
 
-The time-stepped kernel (abm.kernel) advances all robots together, one 8 ms step at a time. Here
+The time-stepped kernel (abm.kernels.stepped) advances all robots together, one 8 ms step at a time. Here
 each robot has a clock (the next step it will execute) and runs as far as it can on its own,
 skipping trivial stretches in closed form (`kernel.trivial_steps` logic: pauses, straight drives and
 spins that cannot read < d, with in-band noise checked per step on walls only). Robots interact
@@ -14,7 +14,7 @@ through three channels, and each is made exact:
   provably out of reach, or the robot waits.
 - Messages (latency L): a PULL at step t waits until every other robot has executed step t - L,
   so every message it may consume has been sent. Sends are kept per step and reach the robots in
-  range at send time (their pose histories) once every robot is past that step (abm.radio); a
+  range at send time (their pose histories) once every robot is past that step (abm.kernels.radio); a
   message not yet due at its receiver's clock waits in that robot's ring of pending deliveries.
 - Series samples: a robot records its own state as its clock reaches a sample step (its run stops
   there only to record it); covered tiles come from each tile's first observation step, the beliefs
@@ -28,7 +28,7 @@ through three channels, and each is made exact:
 
 The scheduler always resumes the robot with the lowest clock (lowest index on ties), which can
 always execute its next step, so the run makes progress. Large swarms (dims[D_CELL_MIN] robots on)
-keep the clocks in a heap (abm.schedule) and the current positions in a cell list (abm.cells): every
+keep the clocks in a heap (abm.kernels.schedule) and the current positions in a cell list (abm.kernels.cells): every
 clock stays within CELLS_HISTORY steps of the lowest, so the robots that can matter to a robot's run
 are those near it, and a step costs the same at any swarm size. Results are bit-identical to the
 stepped kernel (tests/test_kernels.py); the time-stepped kernel remains the reference. Message logs
@@ -42,11 +42,11 @@ import math
 import numpy as np
 from numba import njit, prange, uint64
 
-from abm import rng
-from abm.betainc import betainc_many
-from abm.fsm import tile_of
-from abm.controller import BACKWARD, FORWARD, LEFT, RIGHT, SIDE_NONE, STOP, ca_transition, front_below_d, front_clear
-from abm.kernel import (
+from abm.kernels import rng
+from abm.kernels.betainc import betainc_many
+from abm.kernels.fsm import tile_of
+from abm.kernels.controller import BACKWARD, FORWARD, LEFT, RIGHT, SIDE_NONE, STOP, ca_transition, front_below_d, front_clear
+from abm.kernels.stepped import (
     CA,
     CF_ALPHA0,
     CF_BETA0,
@@ -111,10 +111,10 @@ from abm.kernel import (
     whole_steps,
     write_outputs,
 )
-from abm import cells as CL
-from abm import schedule as HEAP
-from abm.radio import absorb_sends, absorb_totals, bucket_send, deliveries_from_totals, inbox_at_pull
-from abm.sensing import exact_reading_mm, noisy_reading_mm
+from abm.kernels import cells as CL
+from abm.kernels import schedule as HEAP
+from abm.kernels.radio import absorb_sends, absorb_totals, bucket_send, deliveries_from_totals, inbox_at_pull
+from abm.kernels.sensing import exact_reading_mm, noisy_reading_mm
 from abm.strategies.interface import NEVER, NO_MESSAGE
 
 CELLS_HISTORY = 128  # history_length with a cell list
@@ -325,7 +325,7 @@ def _sample_due(i, every, n_rec, no_sample, nxt_s, xs, ys, ths, fsm, decision, p
                 pair_a, pair_b, ser_pair, ser_pose, ser_state, ser_dec):
     """Robot i's sample at its next sample step nxt_s[i] (where its clock stands), then the step after it
     (no_sample once the series is full). Returns the number of posteriors noted. (A call, as `_sample`: inlined,
-    its fifteen array parameters were 30 atomic reference-count operations per sample; `abm.kernel`.)"""
+    its fifteen array parameters were 30 atomic reference-count operations per sample; `abm.kernels.stepped`.)"""
     r = nxt_s[i] // every
     n_pairs = _sample(i, r, xs, ys, ths, fsm, decision, pulled_a, pulled_b, n_pairs, pair_of, pair_a, pair_b,
                       ser_pair, ser_pose, ser_state, ser_dec)

@@ -38,8 +38,9 @@ import polars as pl
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from abm import schemas, store
-from abm.schemas import ROW_KEYS, RUN_TABLES, SCHEMAS
+from abm.store import schemas
+from abm import store
+from abm.store.schemas import ROW_KEYS, RUN_TABLES, SCHEMAS
 
 STALE_TMP_S = 600.0  # a temporary older than this belongs to no live writer
 
@@ -444,7 +445,7 @@ class _Quarantine:
         self.root, self.qdir, self.note, self.started = root, qdir, note, False
 
     def _write_note(self, lines: list[str]) -> None:
-        from abm.atomic import write_text
+        from abm.store.atomic import write_text
 
         try:
             self.qdir.mkdir(parents=True, exist_ok=True)

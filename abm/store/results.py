@@ -1,4 +1,4 @@
-"""BatchResult -> the store tables of SPEC 10 (runs, robots, decisions, series) as polars frames."""
+"""abm.engine.BatchResult -> the store tables of SPEC 10 (runs, robots, decisions, series) as polars frames."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ from collections.abc import Sequence
 import numpy as np
 import polars as pl
 
-from abm import kernel as K
-from abm import patterns, surface_metrics
-from abm.engine import BatchResult
-from abm.scenario import correct_decisions
+from abm.kernels import stepped as K
+from abm.world import patterns
+from abm.world import surface_metrics
+from abm.world.scenario import correct_decisions
 from abm.versions import MODEL_VERSION
 
 
@@ -46,7 +46,7 @@ def _strategy_params(ctrls) -> list[str]:
     return out
 
 
-def result_tables(res: BatchResult, *, run_ids: Sequence[str], config_hashes: Sequence[str], campaign: str,
+def result_tables(res, *, run_ids: Sequence[str], config_hashes: Sequence[str], campaign: str,
                   group: str | None = None, wall_s: float = float("nan")) -> dict[str, pl.DataFrame]:
     sc = res.scenario
     b, n = res.robot_int.shape[:2]

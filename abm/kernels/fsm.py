@@ -1,5 +1,5 @@
 """The FSM transitions both kernels share (SPEC 4): OBS, CHECK and the run's outputs. The rare states,
-as calls without reference counting (abm.kernel's docstring); the per-step paths (RW, CA, the moves)
+as calls without reference counting (abm.kernels.stepped's docstring); the per-step paths (RW, CA, the moves)
 stay written out in each kernel: factoring them into inlined helpers was measured 40 % slower.
 """
 
@@ -8,10 +8,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, uint64
 
-from abm import rng
-from abm.betainc import betainc
-from abm.controller import SIDE_BLACK
-from abm.layout import (
+from abm.kernels import rng
+from abm.kernels.betainc import betainc
+from abm.kernels.controller import SIDE_BLACK
+from abm.kernels.layout import (
     F_ALPHA,
     F_BELIEF,
     F_BETA,

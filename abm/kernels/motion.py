@@ -9,8 +9,8 @@ import math
 import numpy as np
 from numba import njit, uint64
 
-from abm import rng
-from abm.controller import LEFT, RIGHT
+from abm.kernels import rng
+from abm.kernels.controller import LEFT, RIGHT
 
 SPIN_TABLE_STEPS = 256  # spin steps whose rotation is tabulated per run (longer spins call libm)
 

@@ -1,6 +1,6 @@
 """Skip geometry: how many of a robot's next steps are trivial (cannot read < d, touch anything or
 change state), in closed form: wall distances along the front rays are linear in the step count, the
-steps a front sensor spends inside the noise band are intervals (abm.kernel's docstring). Both the
+steps a front sensor spends inside the noise band are intervals (abm.kernels.stepped's docstring). Both the
 stepped kernel's synchronous event mode and the event kernel use them.
 """
 
@@ -10,11 +10,11 @@ import math
 
 from numba import njit
 
-from abm import rng
-from abm.controller import FORWARD, LEFT, STOP
-from abm.layout import PAUSE, RW
-from abm.motion import _centre_limit, spin_cos_sin, whole_steps
-from abm.sensing import noisy_reading_mm, wall_distance_m
+from abm.kernels import rng
+from abm.kernels.controller import FORWARD, LEFT, STOP
+from abm.kernels.layout import PAUSE, RW
+from abm.kernels.motion import _centre_limit, spin_cos_sin, whole_steps
+from abm.kernels.sensing import noisy_reading_mm, wall_distance_m
 
 
 @njit(cache=True, _nrt=False)

@@ -6,7 +6,7 @@ of the message log. Kernels, strategy hooks, the engine and the results all inde
 # FSM states (SPEC 4)
 RW, CA, PAUSE, OBS, SEND, PULL, CHECK = 0, 1, 2, 3, 4, 5, 6
 STATE_NAMES = ("RW", "CA", "PAUSE", "OBS", "SEND", "PULL", "CHECK")
-# wheel commands: STOP, FORWARD, BACKWARD, LEFT, RIGHT (abm.controller)
+# wheel commands: STOP, FORWARD, BACKWARD, LEFT, RIGHT (abm.kernels.controller)
 COMMAND_NAMES = ("stop", "forward", "backward", "left", "right")
 
 # phys: float64 scenario constants shared by the batch
@@ -18,7 +18,7 @@ N_PHYS = 11
 N_DIMS = 18  # D_CHUNKS: the threads a batch runs on (the event kernel's workspaces: kernel_async.simulate_batch)
 # D_TIMED, D_EACH, D_RULE_INTS, D_RULE_FLOATS: the batch's strategy as declared (abm.strategies.base.Strategy):
 # timed, messages == "each", and its numbers of int and float state slots per robot
-QUEUE_START = 1 << 16  # D_QUEUE_START default: initial event-ring slots (abm.radio.grown_queue doubles them)
+QUEUE_START = 1 << 16  # D_QUEUE_START default: initial event-ring slots (abm.kernels.radio.grown_queue doubles them)
 CELL_MIN_ROBOTS = 32  # swarms this large find neighbours through a cell list (D_CELL_MIN)
 # per-run controller parameters (the world's; a strategy's own parameters travel packed: Strategy.pack)
 CI_TAU, CI_S, CI_H, CI_FEEDBACK = range(4)

@@ -1,5 +1,8 @@
-"""Benchmarks behind the speed claims: kernel single-threaded, batched on all cores, the plain-Python
-reference, a second process's start-up with the numba cache warm, and (abm.bench_scaling) one PSO
+"""`abm bench` (edge layer): this module times the canonical scenario; scaling.py the executors, swarm.py
+the large swarms. May import every layer below the commands.
+
+Benchmarks behind the speed claims: kernel single-threaded, batched on all cores, the plain-Python
+reference, a second process's start-up with the numba cache warm, and (abm.bench.scaling) one PSO
 iteration's batch on executor=local vs executor=dask. Ratios within one run are the
 figures to trust on shared machines."""
 
@@ -17,11 +20,11 @@ from pathlib import Path
 import numba
 
 from abm import api
-from abm import kernel as K
-from abm.bench_swarm import bench_swarm_sizes, format_swarm_table, swarm_scenario  # noqa: F401
+from abm.kernels import stepped as K
+from abm.bench.swarm import bench_swarm_sizes, format_swarm_table, swarm_scenario  # noqa: F401
 from abm.config import BenchConfig, ControllerConfig, RunConfig
 from abm.engine import simulate
-from abm.scenario import Scenario
+from abm.world.scenario import Scenario
 
 PRESETS = {
     "empirical": ControllerConfig(),
@@ -206,8 +209,8 @@ def write_json(out_dir: str, payload: dict) -> Path:
 def run_bench(cfg, presets: list[str], n_runs: int, ref_duration_s: float, out_dir: str, progress=print,
               bench: BenchConfig | None = None) -> dict:
     """Kernel rows, start-up, and (behind `bench.scaling`, default on) the executor scaling section
-    of abm.bench_scaling; `bench` defaults to BenchConfig() on cfg's scenario."""
-    from abm import bench_scaling
+    of abm.bench.scaling; `bench` defaults to BenchConfig() on cfg's scenario."""
+    from abm.bench import scaling as bench_scaling
 
     if bench is None:
         bench = BenchConfig(arena=cfg.arena, robot=cfg.robot, comms=cfg.comms, sim=cfg.sim, fitness=cfg.fitness)

@@ -2,7 +2,7 @@
 
 Seed k fixes everything: the pattern, the poses and the kernel's stream key each come from their
 own `numpy.random.SeedSequence(k, spawn_key=(purpose,))`, so no draw depends on another run. The
-surface of a run is `surface(cfg, seed)` (the pattern functions are in `abm.patterns`): the public way
+surface of a run is `surface(cfg, seed)` (the pattern functions are in `abm.world.patterns`): the public way
 to read back the tiles of any stored run.
 """
 
@@ -13,11 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from abm import patterns
+from abm.world import patterns
 from abm.config import ArenaConfig, CommsConfig, ControllerConfig, FitnessConfig, RobotConfig, SimConfig
 from abm.errors import ConfigError
-from abm.fitness import penalty_s
-from abm.sensing import front_offset_m, sensor_layout
+from abm.world.fitness import penalty_s
+from abm.kernels.sensing import front_offset_m, sensor_layout
 
 SPAWN_PATTERN, SPAWN_POSES, SPAWN_KERNEL = 1, 2, 3
 
@@ -46,7 +46,7 @@ class Scenario:
 
     @property
     def n_white(self) -> int:
-        """ceil(f * tiles^2): the white count of every pattern but bernoulli (abm.patterns)."""
+        """ceil(f * tiles^2): the white count of every pattern but bernoulli (abm.world.patterns)."""
         return patterns.n_white(self.arena)
 
     @property
@@ -67,7 +67,7 @@ class Scenario:
         return sensor_layout()
 
     def phys(self) -> np.ndarray:
-        from abm import kernel as K
+        from abm.kernels import stepped as K
 
         r, a, c = self.robot, self.arena, self.comms
         p = np.zeros(K.N_PHYS)
@@ -201,9 +201,9 @@ def initial_poses(sc: Scenario, seed: int) -> tuple[np.ndarray, np.ndarray, np.n
 
 
 def controller_arrays(controllers: list[ControllerConfig], dt_s: float = 0.008) -> tuple[np.ndarray, np.ndarray]:
-    """The world's controller parameters per run (abm.layout CI_*, CF_*); a strategy's own travel packed
+    """The world's controller parameters per run (abm.kernels.layout CI_*, CF_*); a strategy's own travel packed
     (`strategy_arrays`)."""
-    from abm import kernel as K
+    from abm.kernels import stepped as K
 
     ci = np.zeros((len(controllers), K.N_CI), np.int64)
     cf = np.zeros((len(controllers), K.N_CF))

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from abm.atomic import atomic_path
+from abm.store.atomic import atomic_path
 
 
 def speed_accuracy(df: pl.DataFrame):

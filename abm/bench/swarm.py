@@ -17,7 +17,7 @@ import sys
 import time
 
 from abm.config import ControllerConfig, RunConfig
-from abm.scenario import Scenario
+from abm.world.scenario import Scenario
 
 SWARM_MIN_ROBOT_STEPS = 20_000_000  # per timing (4 robots x 300 s: 134 seeds)
 SWARM_MAX_SEEDS = 400
@@ -38,7 +38,7 @@ def swarm_scenario(cfg: RunConfig, n: int, duration_s: float, range_m: float | N
 
 
 _PEAK = (
-    "import json, resource, sys; from abm.bench_swarm import peak_child; "
+    "import json, resource, sys; from abm.bench.swarm import peak_child; "
     "print(json.dumps(peak_child(*json.loads(sys.argv[1]))))"
 )
 

@@ -1,7 +1,7 @@
 """Tile patterns (issue 17): one function per pattern, registered by name in `PATTERNS`.
 
 A pattern function takes the arena config and the run's pattern generator (seeded from the run's seed,
-`abm.scenario.surface`) and returns the surface: bool [tiles, tiles] indexed [iy, ix] (tile (ix, iy)
+`abm.world.scenario.surface`) and returns the surface: bool [tiles, tiles] indexed [iy, ix] (tile (ix, iy)
 covers x in [ix, ix + 1) * tile, y in [iy, iy + 1) * tile; True = white). Its parameters are fields of
 `ArenaConfig` (README, "Surfaces"):
 
@@ -16,7 +16,7 @@ covers x in [ix, ix + 1) * tile, y in [iy, iy + 1) * tile; True = white). Its pa
 
 Every pattern except `bernoulli` therefore has exactly n_white white tiles (`exact_count`), so the ground
 truth of SPEC 1 (white iff f > 0.5) is also the surface's true majority; `bernoulli` is judged by its
-true count (`abm.scenario.correct_decisions`).
+true count (`abm.world.scenario.correct_decisions`).
 
 Surface labels (grid entries, the `pattern` / `pattern_params` columns of `runs`):
 `<pattern>[:<param>=<value>,...]` with the short parameter names of `Pattern.short` (side, width,

@@ -4,7 +4,7 @@ A ray from a sensor origin hits the first of: the four inner wall faces x=0, x=L
 body circle of another robot. The reading is that distance in mm, capped at the sensor range.
 `ray_distance_m` is numba-compiled; `.py_func` is its plain-Python reference.
 The compiled helpers take the other bodies as (xs, ys, n_bodies) and are built with `_nrt=False`
-(no reference counting on their arrays: see abm.kernel).
+(no reference counting on their arrays: see abm.kernels.stepped).
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """The paper's evaluation figures (Chiu et al. 2023, Figures 4-6), drawn from the results store only.
 
-A campaign of several surfaces (abm.patterns) gets one row of panels per surface.
+A campaign of several surfaces (abm.world.patterns) gets one row of panels per surface.
 
-Each `figure_*` function reads a campaign through `abm.analysis` and returns a matplotlib Figure
+Each `figure_*` function reads a campaign through `abm.studies.analysis` and returns a matplotlib Figure
 (drawn on an Agg canvas without pyplot, so no global backend is touched and nothing is shown); `save_figures` writes them as PNG. The worst-case fitness line is
 n_robots x penalty, with n_robots from the store and the penalty from the fitness config.
 """
@@ -19,7 +19,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from abm import analysis, atomic
+from abm.studies import analysis
+from abm.store import atomic
 from abm.config import FitnessConfig
 
 # One colour per controller role, lighter shade for the baseline.

@@ -1,6 +1,6 @@
 """The controller's decision rules (SPEC 4) and the sensor queries they need, shared by the kernels.
 
-A noisy reading is clip(exact + noise_mm * z, 0, range) with |z| <= Z_MAX (abm.rng): RW's trigger
+A noisy reading is clip(exact + noise_mm * z, 0, range) with |z| <= Z_MAX (abm.kernels.rng): RW's trigger
 (`front_below_d`) draws noise only for a front sensor whose exact reading lies within that band of
 d, where the noise can change the answer. CA (`ca_transition`) reads the four front sensors with
 their noise, then the others only as far as the first applying rule needs them: sensors 6..9 enter
@@ -15,7 +15,7 @@ theta on the far side from the mean mu is <= exp(-2 (a + b) (mu - theta)^2) (we 
 bound); where that bound settles every side in question, the continued fraction is skipped.
 
 The sensor queries take the other bodies as (xs, ys, n_bodies) and are built with `_nrt=False`
-(no reference counting on their arrays: see abm.kernel).
+(no reference counting on their arrays: see abm.kernels.stepped).
 """
 
 from __future__ import annotations
@@ -24,9 +24,9 @@ import math
 
 from numba import njit
 
-from abm import rng
-from abm.betainc import betainc
-from abm.sensing import exact_reading_mm, noisy_reading_mm
+from abm.kernels import rng
+from abm.kernels.betainc import betainc
+from abm.kernels.sensing import exact_reading_mm, noisy_reading_mm
 
 STOP, FORWARD, BACKWARD, LEFT, RIGHT = 0, 1, 2, 3, 4
 SIDE_NONE, SIDE_BLACK, SIDE_WHITE = -1, 0, 1  # credible: p > p_c (black) / 1 - p > p_c (white)

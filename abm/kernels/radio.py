@@ -9,9 +9,9 @@ import math
 import numpy as np
 from numba import njit, uint64
 
-from abm import rng
-from abm.cells import query
-from abm.layout import R_DELIVERED, R_DROPPED, R_SENT
+from abm.kernels import rng
+from abm.kernels.cells import query
+from abm.kernels.layout import R_DELIVERED, R_DROPPED, R_SENT
 
 
 @njit(cache=True, _nrt=False)
@@ -108,7 +108,7 @@ def deliveries_from_totals(n, ri, tot, own):
 def absorb_totals(absorbed, upto, n_steps, hmask, b_cnt, b_sender, b_val, tot, own):
     """`absorb_sends` for the paper's radio (running totals): few arguments. A call, not inlined: numba's
     inline="always" binds each array parameter in the event kernel with an atomic reference count up and
-    down (see `abm.kernel`'s docstring), a call to an `_nrt=False` function with none."""
+    down (see `abm.kernels.stepped`'s docstring), a call to an `_nrt=False` function with none."""
     while absorbed < upto:
         slot = absorbed & hmask
         for e in range(b_cnt[slot]):

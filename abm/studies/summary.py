@@ -14,7 +14,7 @@ def run_summary(runs: pl.DataFrame, robots: pl.DataFrame) -> dict:
         "runs": n_runs,
         "median_fitness": runs["fitness"].median(),
         "mean_fitness": runs["fitness"].mean(),
-        # robots_correct: judged against each run's own ground truth (abm.scenario.correct_decisions)
+        # robots_correct: judged against each run's own ground truth (abm.world.scenario.correct_decisions)
         "accuracy": int(runs["robots_correct"].sum()) / n_robots if n_robots else float("nan"),
         "all_first_right": float(runs["all_first_correct"].mean()) if n_runs else float("nan"),
         "mean_first_decision_s": rob["first_decision_s"].mean(),

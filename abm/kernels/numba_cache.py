@@ -16,9 +16,10 @@ from pathlib import Path
 # The strategies' interface (hook signatures and shared helpers) and the opinion rules' shared machinery key the
 # cache too; a strategy module's own hooks do not: numba recompiles a module's functions when that file changes,
 # and the kernels take the hooks as first-class functions (a new or edited rule recompiles no kernel).
-KERNEL_MODULES = ("layout.py", "rng.py", "betainc.py", "sensing.py", "controller.py", "strategies/interface.py",
-                  "strategies/opinion.py", "fsm.py", "motion.py", "skip.py", "cells.py", "schedule.py", "radio.py",
-                  "kernel.py", "kernel_async.py", "series_curves.py")
+KERNEL_MODULES = ("kernels/layout.py", "kernels/rng.py", "kernels/betainc.py", "kernels/sensing.py",
+                  "kernels/controller.py", "strategies/interface.py", "strategies/opinion.py", "kernels/fsm.py",
+                  "kernels/motion.py", "kernels/skip.py", "kernels/cells.py", "kernels/schedule.py", "kernels/radio.py",
+                  "kernels/stepped.py", "kernels/events.py", "studies/series_curves.py")
 
 
 def source_hash(package_dir: Path) -> str:
@@ -33,6 +34,6 @@ def source_hash(package_dir: Path) -> str:
 
 def configure() -> str:
     if "NUMBA_CACHE_DIR" not in os.environ:
-        pkg = Path(__file__).resolve().parent
+        pkg = Path(__file__).resolve().parent.parent  # the abm package
         os.environ["NUMBA_CACHE_DIR"] = str(pkg / "__pycache__" / f"numba-{source_hash(pkg)}")
     return os.environ["NUMBA_CACHE_DIR"]

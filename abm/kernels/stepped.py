@@ -14,17 +14,17 @@ rounding (1e-13 after ~10^5 segments), not bit for bit.
 Sensing is skipped where its outcome is already fixed: in RW a robot whose nearest obstacle is
 farther than d plus the largest possible noise cannot read < d on a front sensor, a front reading
 whose exact value is farther than that noise bound from d needs no noise draw, and no state other
-than RW and CA reads sensors at all. Noise is counter-based (abm.rng), so skipping shifts
+than RW and CA reads sensors at all. Noise is counter-based (abm.kernels.rng), so skipping shifts
 no stream. The plain-Python reference in tests/reference.py steps every sensor every RW/CA step;
 the two must agree exactly.
 
-Arrays, not config objects, cross this boundary; abm.layout names their columns.
+Arrays, not config objects, cross this boundary; abm.kernels.layout names their columns.
 
-Where each idea lives: abm.layout (constants and array layouts), abm.motion (segments, spins, walk
-redraws), abm.skip (how many next steps are trivial, in closed form), abm.sensing and abm.controller
-(ray casts, the RW trigger and CA rules), abm.fsm (the rare FSM transitions), abm.radio (broadcasts
+Where each idea lives: abm.kernels.layout (constants and array layouts), abm.kernels.motion (segments, spins, walk
+redraws), abm.kernels.skip (how many next steps are trivial, in closed form), abm.kernels.sensing and abm.kernels.controller
+(ray casts, the RW trigger and CA rules), abm.kernels.fsm (the rare FSM transitions), abm.kernels.radio (broadcasts
 and the event kernel's send buckets), abm.strategies.interface (the decision rules' hooks, called as first-class functions), this module (the
-stepped loop, its synchronous event mode and the cell list) and abm.kernel_async (the event loop).
+stepped loop, its synchronous event mode and the cell list) and abm.kernels.events (the event loop).
 The per-step RW, CA and move code stays written out in both loops: factored into shared inlined
 helpers it measured 40 % slower (stepped) and 10-20 % slower (event kernel's pose lookups).
 
@@ -47,21 +47,21 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from abm import rng
-from abm.betainc import betainc
-from abm.controller import (BACKWARD, FORWARD, LEFT, RIGHT, SIDE_BLACK, SIDE_NONE, SIDE_WHITE, STOP,  # noqa: F401
+from abm.kernels import rng
+from abm.kernels.betainc import betainc
+from abm.kernels.controller import (BACKWARD, FORWARD, LEFT, RIGHT, SIDE_BLACK, SIDE_NONE, SIDE_WHITE, STOP,  # noqa: F401
                             ca_command, ca_transition, credible_change, front_below_d, front_clear)
-from abm.sensing import exact_reading_mm, noisy_reading_mm
+from abm.kernels.sensing import exact_reading_mm, noisy_reading_mm
 from abm.strategies.interface import NEVER, NO_MESSAGE
-from abm.fsm import check, observe, write_outputs  # noqa: F401
-from abm.motion import (SPIN_TABLE_STEPS, _centre_limit, spin_cos_sin, spin_table, walk_redraw,  # noqa: F401
+from abm.kernels.fsm import check, observe, write_outputs  # noqa: F401
+from abm.kernels.motion import (SPIN_TABLE_STEPS, _centre_limit, spin_cos_sin, spin_table, walk_redraw,  # noqa: F401
                         whole_steps)
-from abm.radio import broadcast, enqueue_broadcast, grown_queue  # noqa: F401
-from abm.skip import (_band_at, _band_reads_below, _band_steps, _front_in_band, _front_wall_margin,  # noqa: F401
+from abm.kernels.radio import broadcast, enqueue_broadcast, grown_queue  # noqa: F401
+from abm.kernels.skip import (_band_at, _band_reads_below, _band_steps, _front_in_band, _front_wall_margin,  # noqa: F401
                       _triggers, front_body_gap_m, rw_window, trivial_steps, wall_reading_mm, wall_trivial_steps)
 
-from abm.layout import *  # noqa: E402,F401,F403 - the layout constants, re-exported as kernel.<NAME>
-from abm.layout import (CA, CF_ALPHA0, CF_BETA0, CF_D_MM, CF_P_C, CF_THETA, CI_FEEDBACK, CI_H, CI_S,  # noqa: E402
+from abm.kernels.layout import *  # noqa: E402,F401,F403 - the layout constants, re-exported as kernel.<NAME>
+from abm.kernels.layout import (CA, CF_ALPHA0, CF_BETA0, CF_D_MM, CF_P_C, CF_THETA, CI_FEEDBACK, CI_H, CI_S,  # noqa: E402
                         CI_TAU, D_CELL_MIN, D_DEC_CAP, D_EACH, D_EVENTS, D_LATENCY, D_MSG_CAP, D_N, D_RULE_FLOATS,
                         D_RULE_INTS, D_TIMED,
                         D_PAUSE, D_QUEUE_START, D_READINGS, D_SERIES_EVERY, D_STEPS, D_TILES, D_TURN_MAX, M_DELIVER_STEP,

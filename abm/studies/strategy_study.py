@@ -1,6 +1,6 @@
 """The strategies study (issue 16): how fast and how right each decision strategy is, from the store.
 
-Cells are (group, surface, fill ratio) as in abm.analysis; a group names its strategy
+Cells are (group, surface, fill ratio) as in abm.studies.analysis; a group names its strategy
 ('dmvd:u-/empirical'; the paper's rule has no prefix). Per cell, from the `runs` table:
 - exit probability: the share of runs in which every robot ends on the right decision
   (`all_final_correct`), with Wilson's 95 % interval;
@@ -22,8 +22,8 @@ import numpy as np
 import polars as pl
 from scipy.stats import norm
 
-from abm import analysis
-from abm.atomic import atomic_path
+from abm.studies import analysis
+from abm.store.atomic import atomic_path
 
 CELL = ["group", "surface", "fill_ratio"]
 

@@ -1,6 +1,12 @@
-"""The Parquet results store (SPEC 10): versioned schemas, hive partitions by campaign, atomic parts.
+"""Layer 4, the results store (SPEC 10): this module is the Parquet store itself (atomic batch writes, the
+reader `scan`, resume by run id); schemas.py (the versioned table schemas), results.py (a batch's results ->
+table rows), admin.py (`abm store info|verify|repair|compact`), atomic.py (temp + rename writes).
+May import: abm.kernels, abm.strategies, abm.world, abm.store, abm.engine's BatchResult (results.py) and the
+base modules; never the studies, commands or CLI (tests/test_layers.py).
 
-Layout: ``<root>/<table>/campaign=<name>/part-<unique>.parquet``; schemas in `abm.schemas`.
+The Parquet results store (SPEC 10): versioned schemas, hive partitions by campaign, atomic parts.
+
+Layout: ``<root>/<table>/campaign=<name>/part-<unique>.parquet``; schemas in `abm.store.schemas`.
 
 What a reader sees (`scan`, the one reader of every table):
 - every readable part, lined up to the current schema (older parts get the newer columns as their
@@ -17,7 +23,7 @@ per-campaign lock file (`<root>/.locks/`, fcntl) while it checks which runs are 
 the rest, so concurrent writers (Hydra multirun, two shells) store every run exactly once.
 
 A root is a store: the first part written puts a marker file (`abm-store.json`, with the writer's
-schema version) in it, and the admin verbs (abm.store_admin) touch only a root that has one (or
+schema version) in it, and the admin verbs (abm.store.admin) touch only a root that has one (or
 that holds nothing but store folders: a store written before the marker). Partition values are
 taken from the folder below the root only (`campaign=` of the part's own folder), never from the
 root's path, and a link that leads out of the root is refused rather than followed. Every part
@@ -43,9 +49,9 @@ import polars as pl
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from abm import schemas
-from abm.atomic import _fsync_dir
-from abm.schemas import RUN_TABLES, SCHEMA_VERSION, SCHEMAS  # noqa: F401  (SCHEMAS: public)
+from abm.store import schemas
+from abm.store.atomic import _fsync_dir
+from abm.store.schemas import RUN_TABLES, SCHEMA_VERSION, SCHEMAS  # noqa: F401  (SCHEMAS: public)
 
 _CAMPAIGN_RE = re.compile(r"^[A-Za-z0-9_.\-]+$")
 _PART_RE = re.compile(r"^part-([A-Za-z0-9_.\-]+)\.parquet$")
@@ -117,7 +123,7 @@ def read_marker(root: str | os.PathLike) -> dict | None:
 
 def ensure_marker(root: str | os.PathLike) -> None:
     """Write the marker if the store has none, or one of an older schema version (atomic)."""
-    from abm.atomic import write_text
+    from abm.store.atomic import write_text
 
     marker = read_marker(root)
     if marker is not None and int(marker["schema_version"]) >= SCHEMA_VERSION:

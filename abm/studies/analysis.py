@@ -7,7 +7,7 @@ are bit-for-bit reproducible (polars' threaded group-by sums are not). A group l
 "<feedback>/<controller>", e.g. "u-/optimized_u_minus"; within one feedback mode and fill ratio,
 every group other than "<feedback>/empirical" is compared against that empirical baseline. A surface
 is the pattern with its parameters (`pattern`, `pattern_params` columns; label "blocks:side=4", or
-"random" for the paper's surface: abm.patterns); cells of one surface are only compared with each other.
+"random" for the paper's surface: abm.world.patterns); cells of one surface are only compared with each other.
 Bootstrap intervals use an explicit numpy Generator seeded from (seed, cell), so a summary is a
 pure function of the store's rows and the seed.
 """
@@ -22,10 +22,12 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from abm.atomic import atomic_path
+from abm.store.atomic import atomic_path
 
-from abm import fitness as _fitness
-from abm import patterns, series_curves, store
+from abm.world import fitness as _fitness
+from abm.world import patterns
+from abm.studies import series_curves
+from abm import store
 from abm.config import DT_S, ArenaConfig, FitnessConfig
 
 CELL = ["group", "pattern", "pattern_params", "fill_ratio"]

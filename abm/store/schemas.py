@@ -71,8 +71,8 @@ TABLES: dict[str, list[Column]] = {
                ("all_first_correct", _BOOL), ("n_flips", _I64), ("config_hash", _STR), ("wall_s", _F64)),
         # abm.versions.MODEL_VERSION of the code that simulated the run; parts of schema 1 were model 1
         Column("model_version", _I32, added_in=2, default=1),
-        # the surface (issue 17): pattern and its parameters (abm.patterns labels), tile grid, and the
-        # difficulty metrics of abm.surface_metrics; parts before version 3 were all `random` surfaces
+        # the surface (issue 17): pattern and its parameters (abm.world.patterns labels), tile grid, and the
+        # difficulty metrics of abm.world.surface_metrics; parts before version 3 were all `random` surfaces
         # whose metrics were not computed (null)
         Column("pattern", _STR, added_in=3, default="random"),
         Column("pattern_params", _STR, added_in=3, default=""),

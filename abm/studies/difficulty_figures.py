@@ -1,7 +1,7 @@
 """Figures of the difficulty study (issue 17): accuracy and decision time against each surface metric,
-and a gallery of example surfaces, drawn from a study (abm.difficulty) and the store only.
+and a gallery of example surfaces, drawn from a study (abm.studies.difficulty) and the store only.
 
-Like abm.figures, every function returns a matplotlib Figure on an Agg canvas (no pyplot).
+Like abm.studies.figures, every function returns a matplotlib Figure on an Agg canvas (no pyplot).
 """
 
 from __future__ import annotations
@@ -12,10 +12,12 @@ import numpy as np
 import polars as pl
 from matplotlib.figure import Figure
 
-from abm import analysis, atomic, difficulty
-from abm import surface_metrics as M
-from abm.figures import _figure, to_png
-from abm.scenario import run_surface
+from abm.studies import analysis
+from abm.store import atomic
+from abm.studies import difficulty
+from abm.world import surface_metrics as M
+from abm.studies.figures import _figure, to_png
+from abm.world.scenario import run_surface
 
 _MARKERS = "osD^v<>Pp*hX"
 _SURFACE_COLOURS = ["#4c4c4c", "#1f77b4", "#2ca02c", "#d62728", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2",
@@ -93,7 +95,7 @@ def examples(root, campaign: str, run_ids=None) -> dict[tuple[str, float], dict]
 
 def figure_gallery(root, campaign: str, run_ids=None) -> Figure:
     """Example surfaces, one per surface (rows) and fill ratio (columns): the smallest seed's tiles,
-    regenerated from its `runs` row (abm.scenario.run_surface), in the arena frame (y up), with its metrics."""
+    regenerated from its `runs` row (abm.world.scenario.run_surface), in the arena frame (y up), with its metrics."""
     ex = examples(root, campaign, run_ids)
     surfaces = sorted({s for s, _ in ex}, key=analysis.surface_sort_key)
     fills = sorted({f for _, f in ex})

@@ -1,11 +1,11 @@
 """The difficulty study (issue 17): how the surface moves accuracy and decision time, from the store.
 
-Cells are (group, surface, fill ratio) as in abm.analysis. Per cell, from the `runs` and `robots` tables:
+Cells are (group, surface, fill ratio) as in abm.studies.analysis. Per cell, from the `runs` and `robots` tables:
 - accuracy: share of robots whose final decision is right (`robots_correct`, judged against each run's
   own surface), with a percentile bootstrap 95 % interval resampling runs; error_rate = 1 - accuracy;
 - decision time: median first-decision time of the robots that decided, with a bootstrap interval
   resampling runs (all robots of a drawn run), and the share of robots that decided;
-- the surface metrics (abm.surface_metrics), averaged over the cell's runs, and fill_distance =
+- the surface metrics (abm.world.surface_metrics), averaged over the cell's runs, and fill_distance =
   |fill_ratio_true - 0.5| (the paper's only difficulty knob).
 `pooled` is the same per (surface, fill ratio) over all groups.
 
@@ -29,8 +29,8 @@ import numpy as np
 import polars as pl
 from scipy.stats import rankdata, spearmanr
 
-from abm import analysis
-from abm.atomic import atomic_path
+from abm.studies import analysis
+from abm.store.atomic import atomic_path
 
 METRICS = ("fill_distance", "fill_ratio_true", "moran_i", "n_patches", "mean_patch_tiles", "boundary_share",
            "block_entropy")
