@@ -94,6 +94,43 @@ def compose(verb: str, args: list[str], with_hydra: bool = False):
     return cfg, None
 
 
+def check_sweep(verb: str, module, args: list[str]) -> str | None:
+    """A multirun's jobs (the basic sweeper's cartesian product of the overrides) each composed and checked
+    by the verb's `check_job` before Hydra starts the first: a one-line error naming the job, else None.
+    Left to Hydra: verbs without `check_job`, another sweeper, sweeps it alone can expand (ranges, choices
+    of a config group Hydra must resolve) or that do not compose."""
+    check = getattr(module, "check_job", None)
+    if check is None or not any(a in ("-m", "--multirun") for a in args):
+        return None
+    if any(a.lstrip("+~").startswith("hydra/sweeper") for a in args):
+        return None
+    overrides = [a for a in args if not a.startswith("-") and not a.lstrip("+~").startswith("hydra")]
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from omegaconf import OmegaConf
+
+    from abm.errors import ConfigError
+    from abm.store import StoreError
+
+    try:
+        jobs = BasicSweeper.split_arguments(OverridesParser.create().parse_overrides(overrides), None)[0]
+    except Exception:  # Hydra reports it
+        return None
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base=None):
+        for k, job in enumerate(jobs):
+            try:
+                cfg = OmegaConf.to_object(hydra_compose(config_name=CONFIG_NAMES.get(verb, verb), overrides=job))
+            except Exception:  # Hydra reports it
+                return None
+            try:
+                check(cfg)
+            except (ConfigError, StoreError) as exc:
+                return f"{exc} (sweep job {k} of {len(jobs)}: {' '.join(job)}; no job was run)"
+    return None
+
+
 def task_config(cfg):
     """A copy of a composed config without its `hydra` node, as Hydra hands it to the task."""
     from omegaconf import open_dict, read_write
@@ -147,6 +184,10 @@ def main(argv: list[str] | None = None, freeze_gc: bool = False) -> None:
     args = argv[2:]
     direct = verb in DIRECT_VERBS and not any(a.lstrip("+~").startswith("hydra") for a in args)
     cfg, err = compose(verb, args, with_hydra=direct)
+    if err:
+        print(f"abm {verb}: error: {err}", file=sys.stderr)
+        sys.exit(2)
+    err = None if cfg is not None else check_sweep(verb, module, args)
     if err:
         print(f"abm {verb}: error: {err}", file=sys.stderr)
         sys.exit(2)

@@ -41,6 +41,7 @@ from abm.errors import ConfigError
 
 ORIENTATIONS = ("vertical", "horizontal")  # vertical: stripes parallel to the y axis (lines are columns)
 IMAGE_SUFFIXES = (".png", ".npy")
+MAX_MASK_PIXELS = 1 << 25  # 33.5 million (5792^2): a mask's width x height, read from its header before decoding
 
 
 def n_white(arena: ArenaConfig) -> int:
@@ -188,12 +189,20 @@ def _read_mask(path: str) -> np.ndarray:
     from PIL import Image, UnidentifiedImageError
 
     try:
-        with Image.open(p) as img:
+        with Image.open(p) as img:  # reads the header only: the size is known before any pixel is decoded
+            w, h = img.size
+            if w * h > MAX_MASK_PIXELS:
+                raise _image_error(path, f"must have at most {MAX_MASK_PIXELS} pixels (its header says "
+                                         f"{w} x {h} = {w * h}); resample it smaller")
             img.load()
             if img.mode.startswith("I;16"):
                 arr = np.asarray(img, dtype=float) / 65535.0
             else:
                 arr = np.asarray(img.convert("L"), dtype=float) / 255.0
+    except ConfigError:
+        raise
+    except Image.DecompressionBombError as exc:  # PIL's own bound, above ours: refused while opening
+        raise _image_error(path, f"must have at most {MAX_MASK_PIXELS} pixels ({' '.join(str(exc).split())})") from None
     except (OSError, UnidentifiedImageError, ValueError, SyntaxError) as exc:
         raise _image_error(path, f"must be a readable PNG image ({' '.join(str(exc).split())})") from None
     return arr

@@ -171,6 +171,67 @@ def _place_sequential(gen, n, lo, hi, min_d, max_draws):
     return xy
 
 
+def _overlap_in(xy: np.ndarray, lo: float, min_d: float) -> bool:
+    """Whether two of the centres xy [k, 2] lie closer than min_d: the pairs in neighbouring grid cells only
+    (cells a hair wider than min_d), in slices of rows, so memory stays O(k) (the all-pairs matrix of 50,000
+    robots was 37 GB). The distances are those of the all-pairs test, computed the same way."""
+    k = len(xy)
+    if k < 2:
+        return False
+    if k <= 64:  # small swarms: the all-pairs test is cheaper
+        diff = xy[:, None, :] - xy[None, :, :]
+        d2 = (diff**2).sum(-1)
+        np.fill_diagonal(d2, np.inf)
+        return bool(d2.min() < min_d * min_d)
+    cell = min_d * (1.0 + 1e-6)
+    c = np.floor((xy - lo) / cell).astype(np.int64)
+    # ranks of the occupied columns and rows: neighbouring cells stay neighbours, keys stay small
+    _, cx = np.unique(c[:, 0], return_inverse=True)
+    _, cy = np.unique(c[:, 1], return_inverse=True)
+    m = int(cy.max()) + 3
+    key = (cx.reshape(-1) + 1) * m + cy.reshape(-1) + 1
+    order = np.argsort(key, kind="stable")
+    sk, pts = key[order], xy[order]
+    d2min = min_d * min_d
+    rows = np.arange(k)
+    for off in (0, 1, m - 1, m, m + 1):  # this cell (later points), and the four cells after it
+        start = rows + 1 if off == 0 else np.searchsorted(sk, sk + off, "left")
+        end = np.searchsorted(sk, sk + off, "right")
+        counts = np.maximum(end - start, 0)
+        if not counts.any():
+            continue
+        csum = np.cumsum(counts)
+        i0 = 0
+        while i0 < k:  # slices of rows holding about a million pairs each
+            i1 = max(i0 + 1, int(np.searchsorted(csum, (csum[i0 - 1] if i0 else 0) + 1_000_000, "right")))
+            i1 = min(i1, k)
+            cnt = counts[i0:i1]
+            total = int(cnt.sum())
+            if total:
+                ii = np.repeat(rows[i0:i1], cnt)
+                first = np.cumsum(cnt) - cnt
+                jj = start[ii] + (np.arange(total) - np.repeat(first, cnt))
+                dx = pts[ii, 0] - pts[jj, 0]
+                dy = pts[ii, 1] - pts[jj, 1]
+                if (dx * dx + dy * dy < d2min).any():
+                    return True
+            i0 = i1
+    return False
+
+
+def any_overlap(xy: np.ndarray, lo: float, min_d: float) -> bool:
+    """Whether two of the centres xy [n, 2] lie closer than min_d (the whole-set redraw's test): first among
+    the first 64, 256, ... of them (an unplaceable swarm overlaps early, so a failing draw costs little),
+    then among all n. The answer is that of the all-pairs test."""
+    n = len(xy)
+    k = 64
+    while k < n:
+        if _overlap_in(xy[:k], lo, min_d):
+            return True
+        k *= 4
+    return _overlap_in(xy, lo, min_d)
+
+
 def initial_poses(sc: Scenario, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centres uniform on [margin, size - margin]^2, the whole set redrawn until no two bodies overlap
     (robot.placement=sequential: one robot at a time, for swarms where a whole-set redraw never succeeds)."""
@@ -181,10 +242,7 @@ def initial_poses(sc: Scenario, seed: int) -> tuple[np.ndarray, np.ndarray, np.n
     xy = _place_sequential(gen, r.n, lo, hi, min_d, r.max_placement_draws) if r.placement == "sequential" else None
     for _ in range(r.max_placement_draws if xy is None else 0):
         xy = gen.uniform(lo, hi, size=(r.n, 2))
-        diff = xy[:, None, :] - xy[None, :, :]
-        d2 = (diff**2).sum(-1)
-        np.fill_diagonal(d2, np.inf)
-        if d2.min() >= min_d * min_d:
+        if not any_overlap(xy, lo, min_d):
             break
         xy = None
     if xy is None:

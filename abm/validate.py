@@ -11,6 +11,9 @@ from abm.errors import ConfigError
 PATTERNS = tuple(patterns.PATTERNS)
 HEADINGS = ("cardinal", "uniform")
 PLACEMENTS = ("redraw_all", "sequential")
+MAX_TILES = 16_384  # arena.tiles: at most 16,384^2 = 2.7e8 tiles (a byte each per run of a batch, and more)
+MAX_SEEDS = 10_000_000  # n_seeds: one command's seeds; a larger campaign is several commands (seed=...)
+HEX_DENSITY = math.pi / math.sqrt(12.0)  # no packing of equal disks in a square is denser (Fejes Toth)
 
 
 def _num(key, value, lo=None, hi=None, lo_open=False, hi_open=False, integer=False, allowed=None):
@@ -33,7 +36,7 @@ def _num(key, value, lo=None, hi=None, lo_open=False, hi_open=False, integer=Fal
 
 def check_arena(a: ArenaConfig, robot: RobotConfig) -> None:
     _num("arena.size_m", a.size_m, 0, lo_open=True)
-    _num("arena.tiles", a.tiles, 1, integer=True)
+    _num("arena.tiles", a.tiles, 1, MAX_TILES, integer=True)
     _num("arena.fill_ratio", a.fill_ratio, 0, 1)
     if a.pattern not in PATTERNS:
         raise ConfigError("arena.pattern", a.pattern, f"must be one of {list(PATTERNS)}")
@@ -41,6 +44,47 @@ def check_arena(a: ArenaConfig, robot: RobotConfig) -> None:
     _num("arena.margin_m", a.margin_m, robot.radius_m, a.size_m / 2, hi_open=True,
          allowed=f"in [robot.radius_m={robot.radius_m:g}, arena.size_m/2={a.size_m / 2:g})")
     _num("arena.colour_flip_prob", a.colour_flip_prob, 0, 1)
+    check_density(a, robot)
+
+
+def max_robots(a: ArenaConfig, robot: RobotConfig) -> int:
+    """The most robots whose bodies fit without overlap with their centres in [margin, size - margin]^2:
+    the disks lie in a square of side L + 2r (L = size - 2 margin), and no packing of n disks of radius r
+    in a square has density above pi/sqrt(12) (Fejes Toth), so n <= (L + 2r)^2 / (sqrt(12) r^2)."""
+    side = a.size_m - 2.0 * a.margin_m + 2.0 * robot.radius_m
+    return int(math.floor(HEX_DENSITY * side * side / (math.pi * robot.radius_m**2) * (1.0 + 1e-9)))
+
+
+def redraw_log_chance(a: ArenaConfig, robot: RobotConfig) -> float:
+    """An upper bound on log P(one whole-set draw of robot.placement=redraw_all has no overlap), or 0.0
+    where none is known (2r > L). Robot m lands within 2r of one of the m - 1 before it (pairwise >= 2r
+    apart, so their disks of radius r are disjoint, each at least a quarter inside the square of side L)
+    with probability >= (m - 1) q, q = pi r^2 / (4 L^2); so P <= prod (1 - (m - 1) q) <= exp(-q n(n-1)/2)."""
+    side = a.size_m - 2.0 * a.margin_m
+    if 2.0 * robot.radius_m > side:
+        return 0.0
+    q = math.pi * robot.radius_m**2 / (4.0 * side * side)
+    n = float(robot.n)
+    return -q * n * (n - 1.0) / 2.0
+
+
+def check_density(a: ArenaConfig, robot: RobotConfig) -> None:
+    """Robots that cannot be placed fail here, from the numbers, before any placement is drawn: more than
+    max_robots(), or a whole-set redraw whose every one of max_placement_draws draws overlaps but with a
+    chance below 1e-15."""
+    most = max_robots(a, robot)
+    lo, hi = a.margin_m, a.size_m - a.margin_m
+    if robot.n > most:
+        raise ConfigError("robot.n", robot.n,
+                          f"must be at most {most}: no more robots of radius {robot.radius_m:g} m fit without "
+                          f"overlap with their centres in [{lo:g}, {hi:g}]^2 m; use fewer robots or a larger "
+                          "arena.size_m")
+    if robot.placement == "redraw_all" and \
+            redraw_log_chance(a, robot) + math.log(robot.max_placement_draws) < math.log(1e-15):
+        raise ConfigError("robot.n", robot.n,
+                          f"cannot be placed by robot.placement=redraw_all in [{lo:g}, {hi:g}]^2 m: each of its "
+                          f"{robot.max_placement_draws} whole-set draws overlaps but with a chance below 1e-15; "
+                          "use robot.placement=sequential, fewer robots or a larger arena.size_m")
 
 
 def check_robot(r: RobotConfig) -> None:
@@ -114,7 +158,9 @@ def check_record(r: RecordConfig) -> None:
 
 def check_seeds(seed, n_seeds) -> None:
     _num("seed", seed, 0, 2**62, integer=True)
-    _num("n_seeds", n_seeds, 1, integer=True)
+    _num("n_seeds", n_seeds, 1, MAX_SEEDS, integer=True,
+         allowed=f"an integer in [1, {MAX_SEEDS}] (one command's seeds; run a larger campaign as several "
+                 "commands with seed= offsets)")
 
 
 def check_scenario(cfg) -> None:

@@ -31,7 +31,7 @@ import hydra
 from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
-from abm import analysis, api, executors, hydra_conf, patterns, store, validate
+from abm import analysis, api, budget, executors, hydra_conf, patterns, store, validate
 from abm import config as C
 from abm.errors import ConfigError
 from abm.executors import ExecutorConfig
@@ -181,6 +181,8 @@ def plan(cfg: EvaluateConfig) -> list[Job]:
                     raise
                 raise ConfigError("grid.patterns", surface, f"at grid fill ratio {f:g}: {exc}") from None
             if not jobs:  # initial poses depend on the seed and the swarm, not on the fill ratio or surface
+                budget.check_memory(rc, budget.batch_runs(rc, len(seeds) * len(groups) * len(ratios)),
+                                    cfg.record.series_every_s)
                 api.check_placements(rc, seeds)
             hashes = {}
             for g, ctrl in controllers.items():
@@ -358,6 +360,13 @@ def report(cfg: EvaluateConfig, jobs: list[Job]) -> Path:
         paths.update(strategy_figures.save_figures(table, out))
     print(f"abm evaluate: summary and {len(paths)} figures in {out}/", flush=True)
     return out
+
+
+def check_job(cfg: EvaluateConfig) -> None:
+    """A sweep's job checked before the sweep's first job runs (abm.cli.check_sweep): the grid's plan and
+    the store's schemas."""
+    plan(cfg)
+    check_store(cfg, create=False)
 
 
 def evaluate(cfg: EvaluateConfig) -> Path | None:

@@ -10,7 +10,7 @@ from concurrent.futures import ThreadPoolExecutor
 import hydra
 from tqdm import tqdm
 
-from abm import api, hydra_conf, store
+from abm import api, budget, hydra_conf, store
 from abm.config import RunConfig
 from abm.summary import RunningSummary, format_summary
 
@@ -19,19 +19,27 @@ hydra_conf.register()
 RUN_TABLES = ("runs", "robots", "decisions", "series")
 
 
-def prepare(cfg: RunConfig) -> list[int]:
-    """Validate everything (config, seeds, placements, store) before anything runs or is written."""
+def prepare(cfg: RunConfig, placements: int | None = None) -> range:
+    """Validate everything (config, seeds, memory, placements, store) before anything runs or is written.
+    placements: draw only the first this many seeds' poses (None: every seed's)."""
     from abm import validate
 
     validate.check_seeds(cfg.seed, cfg.n_seeds)
     store.check_campaign(cfg.campaign)
-    seeds = list(range(int(cfg.seed), int(cfg.seed) + int(cfg.n_seeds)))
+    seeds = range(int(cfg.seed), int(cfg.seed) + int(cfg.n_seeds))  # not a list: n_seeds may be millions
     api.check(cfg, [cfg.controller])
-    api.check_placements(cfg, seeds)
+    budget.check_memory(cfg, budget.batch_runs(cfg, len(seeds)), cfg.record.series_every_s)
+    api.check_placements(cfg, seeds if placements is None else seeds[:placements])
     for table in RUN_TABLES:
         if store.table_dir(cfg.store.root, table).exists():
             store.check_schema(cfg.store.root, table)
     return seeds
+
+
+def check_job(cfg: RunConfig) -> None:
+    """A sweep's job checked before the sweep's first job runs (abm.cli.check_sweep): `prepare` with the
+    first 1,000 seeds' placements (the job itself still draws every seed's before it runs)."""
+    prepare(cfg, placements=1000)
 
 
 def run(cfg: RunConfig) -> dict:
