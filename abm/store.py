@@ -39,6 +39,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import polars as pl
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -180,7 +181,11 @@ class Part:
         return self.path.name
 
 
+# Per-process caches of what parts hold, bounded so a process's memory does not grow with the campaign
+# (issue 27, class 8): past the bound, parts not cached are read again when asked about.
 _FOOTERS: dict[tuple[str, int, int], Part] = {}
+FOOTERS_MAX = 65_536  # parts (a few hundred bytes each: their column names are shared)
+_NAMES: dict[tuple, tuple] = {}  # one tuple of column names per distinct schema
 
 
 def _logical(t: pa.DataType) -> pa.DataType:
@@ -235,9 +240,10 @@ def inspect_part(path: Path, table: str, root=None) -> Part:
     comp = kv.get(schemas.META_COMPACTION)
     batch = kv.get(schemas.META_BATCH)
     part = Part(path=path, table=table, campaign=path.parent.name.split("=", 1)[1], version=version,
-                names=tuple(arrow.names), rows=meta.num_rows, bytes=st.st_size,
+                names=_NAMES.setdefault(tuple(arrow.names), tuple(arrow.names)), rows=meta.num_rows, bytes=st.st_size,
                 batch=batch.decode() if batch else None, compaction=json.loads(comp) if comp else None)
-    _FOOTERS[key] = part
+    if len(_FOOTERS) < FOOTERS_MAX:
+        _FOOTERS[key] = part
     return part
 
 
@@ -373,19 +379,40 @@ def scan(root: str | os.PathLike, table: str, campaign: str | None = None) -> pl
     return frame_of(visible_parts(root, table, campaign), table)
 
 
-_RUN_IDS: dict[str, frozenset] = {}
+_RUN_IDS: dict[str, np.ndarray | frozenset] = {}  # a part's run ids, sorted fixed-width bytes (20 B an id)
+RUN_IDS_MAX = 4_000_000  # ids cached in all (about 100 MB at most)
+_run_ids_cached = 0
 
 
-def _part_run_ids(part: Part) -> frozenset:
+def _ids_of(part: Part) -> np.ndarray | frozenset:
+    """A runs part's ids: a sorted bytes array (a frozenset of str if any id is not ASCII), cached while the
+    cache holds fewer than RUN_IDS_MAX ids."""
+    global _run_ids_cached
     key = f"{part.path}:{part.bytes}"
     ids = _RUN_IDS.get(key)
     if ids is None:
         try:
-            ids = frozenset(pq.read_table(part.path, columns=["run_id"]).column(0).to_pylist())
+            values = pq.read_table(part.path, columns=["run_id"]).column(0).to_pylist()
         except (OSError, pa.ArrowException) as exc:
             raise BadPartError(part.path, f"is unreadable ({str(exc).splitlines()[0]})") from None
-        _RUN_IDS[key] = ids
+        try:
+            if any(v is None for v in values):
+                raise UnicodeEncodeError("ascii", "", 0, 1, "a null id")
+            ids = np.unique(np.array(values, dtype=bytes)) if values else np.array([], dtype="S1")
+        except UnicodeEncodeError:
+            ids = frozenset(values)
+        if _run_ids_cached + len(ids) <= RUN_IDS_MAX:
+            _RUN_IDS[key] = ids
+            _run_ids_cached += len(ids)
     return ids
+
+
+def _as_str(ids) -> frozenset:
+    return ids if isinstance(ids, frozenset) else frozenset(v.decode() for v in ids.tolist())
+
+
+def _part_run_ids(part: Part) -> frozenset:
+    return _as_str(_ids_of(part))
 
 
 def stored_run_ids(root: str | os.PathLike, campaign: str) -> set[str]:
@@ -394,6 +421,24 @@ def stored_run_ids(root: str | os.PathLike, campaign: str) -> set[str]:
     for p in visible_parts(root, "runs", campaign):
         out |= _part_run_ids(p)
     return out
+
+
+def stored_among(root: str | os.PathLike, campaign: str, run_ids) -> set[str]:
+    """Those of `run_ids` stored for `campaign`: memory of the order of run_ids, not of the campaign."""
+    want = list(dict.fromkeys(run_ids))
+    try:
+        keys = np.array(want, dtype=bytes)
+    except UnicodeEncodeError:
+        keys = None
+    found = np.zeros(len(want), bool)
+    for p in visible_parts(root, "runs", campaign):
+        ids = _ids_of(p)
+        if isinstance(ids, frozenset) or keys is None:
+            found |= np.array([r in _as_str(ids) for r in want], bool)
+        elif len(ids):  # ids sorted: a binary search of each key
+            at = np.minimum(np.searchsorted(ids, keys), len(ids) - 1)
+            found |= ids[at] == keys
+    return {r for r, f in zip(want, found.tolist()) if f}
 
 
 # ------------------------------------------------------------------ writing
@@ -583,8 +628,9 @@ def write_tables(root: str | os.PathLike, campaign: str, tables: dict[str, pl.Da
     skipped = 0
     with campaign_lock(root, campaign):
         if skip_stored and "runs" in tables:
-            stored = stored_run_ids(root, campaign)
-            new_ids = [r for r in tables["runs"]["run_id"].unique(maintain_order=True).to_list() if r not in stored]
+            batch_ids = tables["runs"]["run_id"].unique(maintain_order=True).to_list()
+            stored = stored_among(root, campaign, batch_ids)
+            new_ids = [r for r in batch_ids if r not in stored]
             if len(new_ids) < tables["runs"].height:
                 skipped = tables["runs"].height - len(new_ids)
                 keep = pl.Series(new_ids, dtype=pl.String)

@@ -107,3 +107,23 @@ def test_memory_check_names_the_largest_part():
         budget.check_memory(cfg, 64, 0.008, available=1 << 30)
     with pytest.raises(validate.ConfigError, match=r"^robot.n=4 is invalid"):
         budget.check_memory(cfg, 64, None, available=1000)
+
+
+def test_store_caches_are_bounded_and_answers_unchanged(tmp_path, monkeypatch):
+    """Issue 27, class 8: the per-process caches of part footers and run ids stop growing at their bound;
+    past it parts are read again, and which runs are stored is answered the same."""
+    from abm import api, store
+
+    for name, value in (("_FOOTERS", {}), ("_RUN_IDS", {}), ("_run_ids_cached", 0), ("FOOTERS_MAX", 3),
+                        ("RUN_IDS_MAX", 4)):
+        monkeypatch.setattr(store, name, value)
+    root = tmp_path / "store"
+    cfg = make_cfg(duration_s=1.0)
+    ids = []
+    for k in range(4):
+        tables = api.run_batch(cfg, [2 * k, 2 * k + 1])
+        ids += tables["runs"]["run_id"].to_list()
+        assert store.write_tables(root, "c", tables).skipped_runs == 0
+    assert len(store._FOOTERS) <= 3 and store._run_ids_cached <= 4
+    assert store.stored_among(root, "c", ids + ["0" * 20]) == set(ids) == store.stored_run_ids(root, "c")
+    assert store.write_tables(root, "c", api.run_batch(cfg, [6, 7, 8])).skipped_runs == 2

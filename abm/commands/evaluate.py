@@ -270,8 +270,8 @@ def simulate(cfg: EvaluateConfig, jobs: list[Job], executor: Executor | None = N
             if chunk is None:
                 return
             # another process (a second shell, a sweep) may have stored some of these runs meanwhile
-            stored = store.stored_run_ids(cfg.store.root, cfg.campaign)
-            if any(j.run_id in stored for j in chunk):
+            stored = store.stored_among(cfg.store.root, cfg.campaign, [j.run_id for j in chunk])
+            if stored:
                 bar.update(sum(j.run_id in stored for j in chunk))
                 chunk = [j for j in chunk if j.run_id not in stored]
                 if not chunk:
