@@ -625,7 +625,14 @@ def compact_table(root: Path, table: str, campaign: str, target_rows: int) -> tu
                                                      "supersedes": supersedes}).encode()}
         arrow = store._arrow(table, df, meta)
         path = folder / f"part-c{cid}-{i:04d}.parquet"
-        store._commit([(store._write_tmp(arrow, path, root), path)])  # the last one switches readers
+        tmp = store._write_tmp(arrow, path, root)
+        try:
+            store._commit([(tmp, path)])  # the last one switches readers
+        except OSError as exc:  # a read-only store, a full disk: readers still see the parts as they were
+            store._unlink(tmp)
+            raise store.StoreWriteError(f"cannot write compacted part {str(path)!r} ({exc.strerror or exc}): the "
+                                        "campaign's parts are unchanged for readers; make the store writable and "
+                                        "run `abm store compact` again") from None
         rows_after += arrow.num_rows
     obsolete = [p.path for p in visible] + stale
     return CompactResult(table, len(visible), rows_before, n, rows_after, time.perf_counter() - t0), obsolete

@@ -127,3 +127,66 @@ def test_store_caches_are_bounded_and_answers_unchanged(tmp_path, monkeypatch):
     assert len(store._FOOTERS) <= 3 and store._run_ids_cached <= 4
     assert store.stored_among(root, "c", ids + ["0" * 20]) == set(ids) == store.stored_run_ids(root, "c")
     assert store.write_tables(root, "c", api.run_batch(cfg, [6, 7, 8])).skipped_runs == 2
+
+
+def _small_store(tmp_path):
+    from abm import api, store
+
+    root = tmp_path / "store"
+    cfg = make_cfg(duration_s=1.0)
+    for k in range(2):
+        store.write_tables(root, "c", api.run_batch(cfg, [k]))
+    return root
+
+
+@pytest.mark.parametrize("verb", ["repair", "compact"])
+def test_admin_on_a_read_only_store_is_one_line(tmp_path, monkeypatch, verb):
+    """Issue 27, class 9: repair and compact of a store they cannot write (EROFS from every move, as root
+    cannot make a folder read-only) end in one StoreError line and leave every run readable."""
+    import errno
+
+    from abm import store, store_admin
+
+    root = _small_store(tmp_path)
+    if verb == "repair":  # a part repair must move to _quarantine/
+        (root / "runs" / "campaign=c" / "part-junk.parquet").write_bytes(b"not parquet")
+    before = sorted(str(p.relative_to(root)) for p in root.rglob("*") if p.is_file())
+
+    def refuse(*args, **kwargs):
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS))
+
+    monkeypatch.setattr(os, "replace", refuse)
+    monkeypatch.setattr(os, "rename", refuse)
+    with pytest.raises(store.StoreError) as exc:
+        store_admin.repair(root) if verb == "repair" else store_admin.compact(root, "c", target_rows=10)
+    msg = str(exc.value)
+    assert "\n" not in msg and "Read-only file system" in msg, msg
+    monkeypatch.undo()
+    after = sorted(str(p.relative_to(root)) for p in root.rglob("*") if p.is_file() and ".tmp" not in p.name)
+    assert set(before) <= set(after) | {"runs/campaign=c/part-junk.parquet"}
+    (root / "runs" / "campaign=c" / "part-junk.parquet").unlink(missing_ok=True)
+    assert store.scan(root, "runs", "c").collect().height == 2
+
+
+def test_report_into_a_full_out_dir_is_one_line(tmp_path, monkeypatch):
+    """Issue 27, class 9: a report that cannot be written (ENOSPC) is one StoreError line; the runs are stored."""
+    import errno
+
+    from abm import analysis, store
+    from abm.commands import evaluate as E
+    from abm.config import SimConfig, StoreConfig
+
+    cfg = E.EvaluateConfig(n_seeds=1, n_boot=10, progress=False, out_dir=str(tmp_path / "out"),
+                           sim=SimConfig(duration_s=1.0), store=StoreConfig(root=str(tmp_path / "store")),
+                           grid=E.GridConfig(groups=["u-/empirical"], fill_ratios=[0.52]),
+                           executor=E.ExecutorConfig(kind="inline"))
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(analysis, "write_summary", full)
+    with pytest.raises(store.StoreWriteError) as exc:
+        E.evaluate(cfg)
+    msg = str(exc.value)
+    assert "\n" not in msg and msg.startswith("out_dir=") and "No space left on device" in msg
+    assert store.scan(cfg.store.root, "runs", "paper").collect().height == 1

@@ -390,7 +390,15 @@ def evaluate(cfg: EvaluateConfig) -> Path | None:
         print(f"abm evaluate: {n} runs in {time.perf_counter() - t0:.1f} s", flush=True)
     elif cfg.report:
         store.check_writable(Path(cfg.out_dir) / cfg.campaign)
-    return report(cfg, jobs) if cfg.report else None
+    if not cfg.report:
+        return None
+    try:
+        return report(cfg, jobs)
+    except OSError as exc:  # a full or read-only out_dir: each report file is whole or absent (abm.atomic)
+        raise store.StoreWriteError(
+            f"out_dir={cfg.out_dir!r}: the report could not be written into {Path(cfg.out_dir) / cfg.campaign}/ "
+            f"({exc.strerror or exc}); the runs are stored: free space or choose another out_dir and run the "
+            "same command again (stored runs are not run again)") from None
 
 
 register()
