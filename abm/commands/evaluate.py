@@ -31,7 +31,7 @@ import hydra
 from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
-from abm import api, executors, hydra_conf, validate
+from abm import api, budget, executors, hydra_conf, validate
 from abm.studies import analysis
 from abm.world import patterns
 from abm import store
@@ -184,6 +184,8 @@ def plan(cfg: EvaluateConfig) -> list[Job]:
                     raise
                 raise ConfigError("grid.patterns", surface, f"at grid fill ratio {f:g}: {exc}") from None
             if not jobs:  # initial poses depend on the seed and the swarm, not on the fill ratio or surface
+                budget.check_memory(rc, budget.batch_runs(rc, len(seeds) * len(groups) * len(ratios)),
+                                    cfg.record.series_every_s)
                 api.check_placements(rc, seeds)
             hashes = {}
             for g, ctrl in controllers.items():
@@ -271,8 +273,8 @@ def simulate(cfg: EvaluateConfig, jobs: list[Job], executor: Executor | None = N
             if chunk is None:
                 return
             # another process (a second shell, a sweep) may have stored some of these runs meanwhile
-            stored = store.stored_run_ids(cfg.store.root, cfg.campaign)
-            if any(j.run_id in stored for j in chunk):
+            stored = store.stored_among(cfg.store.root, cfg.campaign, [j.run_id for j in chunk])
+            if stored:
                 bar.update(sum(j.run_id in stored for j in chunk))
                 chunk = [j for j in chunk if j.run_id not in stored]
                 if not chunk:
@@ -365,6 +367,13 @@ def report(cfg: EvaluateConfig, jobs: list[Job]) -> Path:
     return out
 
 
+def check_job(cfg: EvaluateConfig) -> None:
+    """A sweep's job checked before the sweep's first job runs (abm.cli.check_sweep): the grid's plan and
+    the store's schemas."""
+    plan(cfg)
+    check_store(cfg, create=False)
+
+
 def evaluate(cfg: EvaluateConfig) -> Path | None:
     """The whole command on a plain config: validate, check the store, open the executor (a Dask
     scheduler that cannot be reached fails here, before anything is written), run what is missing,
@@ -386,7 +395,15 @@ def evaluate(cfg: EvaluateConfig) -> Path | None:
         print(f"abm evaluate: {n} runs in {time.perf_counter() - t0:.1f} s", flush=True)
     elif cfg.report:
         store.check_writable(Path(cfg.out_dir) / cfg.campaign)
-    return report(cfg, jobs) if cfg.report else None
+    if not cfg.report:
+        return None
+    try:
+        return report(cfg, jobs)
+    except OSError as exc:  # a full or read-only out_dir: each report file is whole or absent (abm.store.atomic)
+        raise store.StoreWriteError(
+            f"out_dir={cfg.out_dir!r}: the report could not be written into {Path(cfg.out_dir) / cfg.campaign}/ "
+            f"({exc.strerror or exc}); the runs are stored: free space or choose another out_dir and run the "
+            "same command again (stored runs are not run again)") from None
 
 
 register()
