@@ -225,7 +225,7 @@ def _rule(name, own, ss, g=2):
     decision, ri = np.array([own]), np.zeros((1, K.N_RI), np.int64)
     pi = np.array([12, g], np.int64)[:sum(p.kind is int for p in s.params)]
     s.hooks.timer(0, 50, KEY1, ss, np.full((1, 1), 2.0), pi, np.array([100.0, 100.0]), decision, ri,
-                  np.zeros((1, 8), np.int64), np.zeros((1, 8), np.int8), np.zeros(1, np.int64))
+                  np.zeros((1, 8), np.int64), np.zeros((1, 8), np.int8), np.zeros(1, np.int64), np.ones(1, np.int64))
     assert ri[0, K.R_N_DEC] == int(decision[0] != own)  # a change is logged, keeping is not
     return int(decision[0])
 

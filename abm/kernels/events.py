@@ -474,7 +474,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     rsi = np.zeros((n, max(1, dims[D_RULE_INTS])), np.int64)  # (its si, sf)
     rsf = np.zeros((n, max(1, dims[D_RULE_FLOATS])))
     strat_next = np.full(n, NEVER, np.int64)
-    rule.init(n, strat_key, rsi, rsf, pi, pf, decision, ri, dec_step, dec_val, strat_next)
+    timer_wait = np.ones(n, np.int64)  # 1: robot i's next timed event waits for the messages due by its step
+    rule.init(n, strat_key, rsi, rsf, pi, pf, decision, ri, dec_step, dec_val, strat_next, timer_wait)
     # a hearing strategy's messages are absorbed once every clock is at their delivery step: a_lag steps later
     # than the inboxes' (whose deliveries may wait in `pend`)
     a_lag = latency - 1 if each else 0
@@ -629,6 +630,23 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                 limit = min(limit0, nxt_s[j])
             if t >= limit:
                 break
+            if timed and t >= strat_next[j]:  # robot j's timed event at step t, before its step t (stepped kernel)
+                if timer_wait[j] != 0:  # it must see every message deliverable by t (as a PULL, below)
+                    if others_min < t - latency + 1 + a_lag:
+                        break
+                    if not totals and absorbed < min(t, others_min) - a_lag:
+                        waiting = False
+                        for q in range(absorbed, min(t, others_min) - a_lag):
+                            waiting = waiting or b_cnt[q & hmask] > 0
+                        if waiting:
+                            break  # the next round absorbs them first
+                        absorbed = min(t, others_min) - a_lag
+                value = rule.timer(j, t, strat_key, rsi, rsf, pi, pf, decision, ri, dec_step, dec_val, strat_next,
+                                   timer_wait)
+                if strat_next[j] <= t:
+                    strat_next[j] = t + 1
+                if value != NO_MESSAGE:
+                    bucket_send(t & hmask, j, value, ri, b_cnt, b_sender, b_seq, b_val)
             lim = min(limit, strat_next[j])  # closed-form stretches end before robot j's next timed event
             st = fsm[j]
             # the observation cycle in one go: the PAUSE steps (wheels stopped), OBS and SEND touch no sensor
@@ -920,10 +938,9 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                         continue
 
             # one step t of robot j: may it go, and which robots can it sense or touch?
-            due = timed and t >= strat_next[j]  # robot j's timed event at step t
-            if (st == PULL or due) and others_min < t - latency + 1 + a_lag:
+            if st == PULL and others_min < t - latency + 1 + a_lag:
                 break  # a robot has not sent all it may send before t - latency + 1 (deliverable by t)
-            if (st == PULL or due) and not totals and absorbed < min(t, others_min) - a_lag:
+            if st == PULL and not totals and absorbed < min(t, others_min) - a_lag:
                 waiting = False
                 for q in range(absorbed, min(t, others_min) - a_lag):
                     waiting = waiting or b_cnt[q & hmask] > 0
@@ -1001,12 +1018,6 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             first = False
             hxf[uint64(j) * uh + uint64(t & hmask)] = xs[j]
             hyf[uint64(j) * uh + uint64(t & hmask)] = ys[j]
-            if due:  # (the step goes ahead now: its timed event first, as in the stepped kernel)
-                value = rule.timer(j, t, strat_key, rsi, rsf, pi, pf, decision, ri, dec_step, dec_val, strat_next)
-                if strat_next[j] <= t:
-                    strat_next[j] = t + 1
-                if value != NO_MESSAGE:
-                    bucket_send(t & hmask, j, value, ri, b_cnt, b_sender, b_seq, b_val)
 
             ri[j, R_STEPPED] += 1
             if st == CA:

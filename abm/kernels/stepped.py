@@ -216,7 +216,8 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
     ss = np.zeros((n, max(1, dims[D_RULE_INTS])), np.int64)
     sf = np.zeros((n, max(1, dims[D_RULE_FLOATS])))
     strat_next = np.full(n, NEVER, np.int64)
-    rule.init(n, strat_key, ss, sf, pi, pf, decision, ri, dec_step, dec_val, strat_next)
+    timer_wait = np.ones(n, np.int64)  # (read by the event kernel only: here every event is in step order)
+    rule.init(n, strat_key, ss, sf, pi, pf, decision, ri, dec_step, dec_val, strat_next, timer_wait)
     sampled = np.zeros(n_tiles * n_tiles, np.bool_)
     covered = 0
     # per-robot stream keys
@@ -354,7 +355,8 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
             else:
                 m_nb = n  # nbx, nby hold every start-of-step position
             if timed and t >= strat_next[i]:
-                value = rule.timer(i, t, strat_key, ss, sf, pi, pf, decision, ri, dec_step, dec_val, strat_next)
+                value = rule.timer(i, t, strat_key, ss, sf, pi, pf, decision, ri, dec_step, dec_val, strat_next,
+                                   timer_wait)
                 if strat_next[i] <= t:  # (a timer's next step is later: at the earliest the next one)
                     strat_next[i] = t + 1
                 if value != NO_MESSAGE:

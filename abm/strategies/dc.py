@@ -12,14 +12,14 @@ from abm.strategies.interface import Hooks, hook
 
 
 @hook("timer")
-def timer(i, t, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next):
+def timer(i, t, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next, timer_wait):
     new = decision[i]
     if O.dissemination_over(i, t, si) and si[i, O.S_HEARD] > 0:
         # the neighbour's opinion if its quality k'/m' is higher than ours k/m (0 without samples)
         k, m, k2, m2 = si[i, O.S_K], si[i, O.S_M], si[i, O.S_PICK_K], si[i, O.S_PICK_M]
         if m2 > 0 and (m == 0 and k2 > 0 or m > 0 and k2 * m > k * m2):
             new = si[i, O.S_PICK_OP]
-    return O.advance(i, t, new, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next)
+    return O.advance(i, t, new, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next, timer_wait)
 
 
 class Reference(O.Reference):

@@ -27,7 +27,7 @@ def receive(j, t, sender, send_step, value, key, si, sf, pi, pf, ri):
 
 
 @hook("timer")
-def timer(i, t, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next):
+def timer(i, t, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next, timer_wait):
     new = decision[i]
     heard = si[i, O.S_HEARD]
     if O.dissemination_over(i, t, si) and heard > 0:
@@ -42,7 +42,7 @@ def timer(i, t, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next
             new = 0
     if O.dissemination_over(i, t, si):
         si[i, S_RING_POS] = 0
-    return O.advance(i, t, new, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next)
+    return O.advance(i, t, new, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next, timer_wait)
 
 
 class Reference(O.Reference):

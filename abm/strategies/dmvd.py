@@ -10,11 +10,11 @@ from abm.strategies.interface import Hooks, hook
 
 
 @hook("timer")
-def timer(i, t, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next):
+def timer(i, t, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next, timer_wait):
     new = decision[i]
     if O.dissemination_over(i, t, si) and si[i, O.S_HEARD] > 0:
         new = si[i, O.S_PICK_OP]  # the opinion of the message picked
-    return O.advance(i, t, new, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next)
+    return O.advance(i, t, new, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next, timer_wait)
 
 
 class Reference(O.Reference):

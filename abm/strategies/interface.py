@@ -12,8 +12,9 @@ PURPOSE_STRATEGY (SPEC 7): a rule draws with `rng.mix(key[i], counter)`, never f
 
 The hooks (all return int64; array arguments are C-contiguous):
 
-    init(n, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next)
-        once per run before step 0. A timed rule sets timer_next[i] (its first timed step; NEVER: none).
+    init(n, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next, timer_wait)
+        once per run before step 0. A timed rule sets timer_next[i] (its first timed step; NEVER: none) and
+        may set timer_wait[i] = 0 (below).
     observe(i, t, colour, key, si, sf, pi, pf, decision)
         robot i's OBS step t sampled `colour` (the world has already updated its Beta posterior).
     message(i, t, colour, feedback, key, si, sf, pi, pf, decision) -> value | NO_MESSAGE
@@ -24,9 +25,12 @@ The hooks (all return int64; array arguments are C-contiguous):
          obs_start, theta, p_c) -> the next FSM state (CHECK or RW; SPEC 4)
         robot i's PULL step. Rules with messages="counts" find the messages delivered since their last PULL
         as counts in inbox_white[i] / inbox_n[i] (the kernel's fast path for the paper's radio).
-    timer(i, t, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next) -> value | NO_MESSAGE
+    timer(i, t, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next, timer_wait) -> value | NO_MESSAGE
         (timed rules) robot i's timed event at step t = timer_next[i]: returns a broadcast (or NO_MESSAGE)
-        and sets timer_next[i] to its next timed step (> t, or NEVER).
+        and sets timer_next[i] to its next timed step (> t, or NEVER). timer_wait[i] says whether that next
+        event reads or changes what `receive` reads or writes (1, the kernels' default: the event kernel lets it
+        happen only once every message deliverable by its step is received) or not (0: e.g. a broadcast of
+        the robot's own opinion, which the event kernel then fires without waiting for the other robots).
 
 Order within a step t (SPEC 4, every kernel): deliveries due at t are received, then robot i's timer, then
 its FSM transition (observe at OBS, message at SEND, pull at PULL). The event kernel runs robots ahead on
@@ -69,12 +73,12 @@ _I2 = types.int64[:, ::1]
 _F2 = types.float64[:, ::1]
 _B2 = types.int8[:, ::1]
 
-INIT_SIG = _I(_I, _U1, _I2, _F2, _I1, _F1, _I1, _I2, _I2, _B2, _I1)
+INIT_SIG = _I(_I, _U1, _I2, _F2, _I1, _F1, _I1, _I2, _I2, _B2, _I1, _I1)
 OBSERVE_SIG = _I(_I, _I, _I, _U1, _I2, _F2, _I1, _F1, _I1)
 MESSAGE_SIG = _I(_I, _I, _I, _I, _U1, _I2, _F2, _I1, _F1, _I1)
 RECEIVE_SIG = _I(_I, _I, _I, _I, _I, _U1, _I2, _F2, _I1, _F1, _I2)
 PULL_SIG = _I(_I, _I, _U1, _I2, _F2, _I1, _F1, _F1, _F1, _I1, _I1, _I2, _F1, _F1, _I1, _I1, _I1, _F, _F)
-TIMER_SIG = _I(_I, _I, _U1, _I2, _F2, _I1, _F1, _I1, _I2, _I2, _B2, _I1)
+TIMER_SIG = _I(_I, _I, _U1, _I2, _F2, _I1, _F1, _I1, _I2, _I2, _B2, _I1, _I1)
 
 SIGNATURES = {"init": INIT_SIG, "observe": OBSERVE_SIG, "message": MESSAGE_SIG, "receive": RECEIVE_SIG,
               "pull": PULL_SIG, "timer": TIMER_SIG}
@@ -168,7 +172,7 @@ def exp_steps(key, draw, mean_steps):
 
 
 @hook("init")
-def no_init(n, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next):
+def no_init(n, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next, timer_wait):
     return 0
 
 
@@ -183,6 +187,6 @@ def no_receive(j, t, sender, send_step, value, key, si, sf, pi, pf, ri):
 
 
 @hook("timer")
-def no_timer(i, t, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next):
+def no_timer(i, t, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next, timer_wait):
     timer_next[i] = NEVER
     return NO_MESSAGE

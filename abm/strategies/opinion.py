@@ -21,7 +21,7 @@ own)`, `float_slots=FLOAT_SLOTS`, and writes its timer as
     new = decision[i]
     if dissemination_over(i, t, si):
         new = <its rule>(i, decision[i], si, pi)   (and resets what it heard: its own slots)
-    return advance(i, t, new, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next)
+    return advance(i, t, new, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next, timer_wait)
 
 PSO (`abm optimize strategy=dmvd|dmmd|dc`) searches (tau, s, d_mm, explore_mean_s, dissemination_g_s),
 not the validation ranges (1e-3 .. 1e4 s, 0 .. 1e4 s: open-ended, most of them useless in runs of
@@ -72,7 +72,7 @@ def encode(opinion, k, m):
 
 
 @hook("init")
-def init(n, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next):
+def init(n, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next, timer_wait):
     """Initial opinions split half/half at random (the robots ranked by a hash; with n odd the middle
     one tosses a coin), logged as decisions at step 0; everyone starts exploring."""
     for i in range(n):
@@ -95,6 +95,7 @@ def init(n, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next):
         si[i, S_NEXT_BCAST] = NEVER
         sf[i, S_PICK_U] = 2.0
         timer_next[i] = si[i, S_END]
+        timer_wait[i] = 1  # (the end of an exploration: messages heard from then on count)
     return 0
 
 
@@ -153,7 +154,7 @@ def dissemination_over(i, t, si):
 
 
 @njit(cache=True)
-def advance(i, t, new, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next):
+def advance(i, t, new, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next, timer_wait):
     """Robot i's timed events at step t, in this order: the end of a dissemination (opinion `new`: logged if
     a change; explore again) or of an exploration (disseminate for Exp(g * rho)); then a due broadcast.
     Returns the value to broadcast at t or NO_MESSAGE; sets timer_next[i], its next timed step."""
@@ -179,6 +180,9 @@ def advance(i, t, new, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, tim
         value = encode(decision[i], si[i, S_K], si[i, S_M])
         si[i, S_NEXT_BCAST] = t + pi[P_BCAST]
     timer_next[i] = min(si[i, S_END], si[i, S_NEXT_BCAST])
+    # a phase end reads (or resets) what was heard: it waits for every message due by its step; a broadcast
+    # alone sends the robot's own opinion and counts, which no message changes: it need not wait
+    timer_wait[i] = 1 if si[i, S_END] <= si[i, S_NEXT_BCAST] else 0
     return value
 
 

@@ -55,7 +55,7 @@ def receive(j, t, sender, send_step, value, key, si, sf, pi, pf, ri):
 
 
 @hook("timer")
-def timer(i, t, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next):
+def timer(i, t, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next, timer_wait):
     new = decision[i]
     if O.dissemination_over(i, t, si):
         k = pi[P_K]
@@ -67,7 +67,7 @@ def timer(i, t, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next
             if unanimous:
                 new = other
         si[i, S_N] = 0  # the next dissemination starts with an empty memory
-    return O.advance(i, t, new, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next)
+    return O.advance(i, t, new, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next, timer_wait)
 
 
 class Reference(O.Reference):

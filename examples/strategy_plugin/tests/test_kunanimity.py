@@ -45,7 +45,7 @@ def _kernel_decision(msgs, own, k):
     si[0, O.S_END] = 100
     decision = np.array([own])
     KU.timer(0, 100, KEY, si, sf, pi, np.array([1000.0, 1000.0]), decision, ri, np.zeros((1, 4), np.int64),
-             np.zeros((1, 4), np.int8), np.zeros(1, np.int64))
+             np.zeros((1, 4), np.int8), np.zeros(1, np.int64), np.ones(1, np.int64))
     assert ri[0, R_N_DEC] == int(decision[0] != own) and si[0, KU.S_N] == 0
     return int(decision[0])
 
