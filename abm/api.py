@@ -166,6 +166,15 @@ def simulate_config(cfg, seeds: Sequence[int], controllers: Sequence[ControllerC
                     msg_capacity=msg_capacity, threads=cfg.sim.threads if threads is None else threads)
 
 
+def warm(cfg, series_every_s: float | None = None) -> float:
+    """Compile (or load from the cache) the kernel a batch of `cfg` runs on, with a run two steps long, before
+    the runs are timed: a progress bar and runs/s then count simulation only. Returns the seconds it took."""
+    t0 = time.perf_counter()
+    tiny = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, duration_s=2 * cfg.sim.dt_s))
+    simulate_config(tiny, [int(cfg.seed)], series_every_s=series_every_s)
+    return time.perf_counter() - t0
+
+
 def run_batch(cfg, seeds: Sequence[int], controllers: Sequence[ControllerConfig] | None = None, *,
               group: str | None = None, series_every_s: float | None = None, progress=None,
               threads: int | None = None) -> dict[str, pl.DataFrame]:

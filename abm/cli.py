@@ -180,6 +180,10 @@ def main(argv: list[str] | None = None, freeze_gc: bool = False) -> None:
     if err:
         print(f"abm {verb}: error: {err}", file=sys.stderr)
         sys.exit(2)
+    if verb in ("run", "evaluate", "optimize", "replay", "bench"):  # (before the imports: rules compile on import)
+        from abm.kernels import numba_cache
+
+        numba_cache.say_while_compiling(lambda line: print(line, file=sys.stderr, flush=True))
     module = importlib.import_module(VERBS[verb])  # registers its schemas
     args = argv[2:]
     direct = verb in DIRECT_VERBS and not any(a.lstrip("+~").startswith("hydra") for a in args)

@@ -159,7 +159,9 @@ def simulate(scenario: Scenario, controllers: list[ControllerConfig] | Controlle
             msg_log = np.zeros((b, msg_capacity, K.N_M), np.int64)
             msg_count = np.zeros(b, np.int64)
             covered = np.zeros(b, np.int64)
-            batch = KA.simulate_batch if kernel == "events" else K.simulate_batch
+            # the event kernel; message logs (and the rare batch it does not take) on the stepped kernel's
+            # synchronous event mode (dims[D_EVENTS]): a default run compiles the event kernel only
+            batch = KA.simulate_batch if kernel == "events" and KA.runs_here(dims) else K.simulate_batch
             batch(white, x0, y0, th0, keys, ci, cf, phys, dims, layout, correct, out_ri, out_rf,
                              dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec, ser_cov, ser_read,
                              msg_log, msg_count, covered, kernel_hooks(strategy.hooks), pi, pf)

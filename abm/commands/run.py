@@ -46,6 +46,7 @@ def check_job(cfg: RunConfig) -> None:
 def run(cfg: RunConfig) -> dict:
     seeds = prepare(cfg)
     store.check_writable(cfg.store.root)
+    api.warm(cfg, cfg.record.series_every_s)  # the kernel compiled or loaded first: runs/s counts simulation
     t0 = time.perf_counter()
     again = 0
     running = RunningSummary()  # the summary's aggregates, not every run's rows: memory stays flat

@@ -1170,34 +1170,34 @@ def workspace(n_chunks, n, cells, sends_per_step=1):
             np.empty((n_chunks, h_len, w), np.int64), np.empty((n_chunks, h_len, w), np.int64))
 
 
+def runs_here(dims) -> bool:
+    """Whether `simulate_batch` runs a batch of these dims: any swarm size, radio range, drops, latency >= 1 and
+    every strategy; not message logs, nor a hearing strategy (messages="each") whose radio latency is half the
+    pose history or more (its messages are absorbed latency - 1 steps late). engine.simulate sends those to the
+    stepped kernel's synchronous event mode (`stepped.simulate_batch` with D_EVENTS), so a default run compiles
+    this kernel only."""
+    n = int(dims[D_N])
+    return int(dims[D_LATENCY]) >= 1 and int(dims[D_MSG_CAP]) == 0 and (
+        int(dims[D_EACH]) == 0 or 2 * int(dims[D_LATENCY]) < history_length(n, n >= int(dims[D_CELL_MIN])))
+
+
 @njit(parallel=True, cache=True)
 def simulate_batch(white, x0, y0, th0, run_keys, ci, cf, phys, dims, layout, correct,
                    out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
                    ser_cov, ser_read, msg_log, msg_count, out_covered, rule, pi, pf):
-    """prange over runs: the asynchronous kernel (any swarm size, radio range, drops and latency >= 1, every
-    strategy), else (message logs) `kernel.simulate_run` in its synchronous event mode. One strategy (`rule`)
-    per batch, its parameters pi[b], pf[b] per run. The runs are dealt to dims[D_CHUNKS] chunks (the threads; run b to chunk b % chunks), each with its
-    own `workspace`; every run's result depends on its inputs only."""
-    # (a hearing strategy absorbs latency - 1 steps late, so its radio latency must stay well inside the history)
-    use_async = dims[D_LATENCY] >= 1 and dims[D_MSG_CAP] == 0 and (
-        dims[D_EACH] == 0 or 2 * dims[D_LATENCY] < history_length(dims[D_N], dims[D_N] >= dims[D_CELL_MIN]))
+    """prange over runs: `simulate_run_async` for each (batches for which `runs_here` holds). One strategy
+    (`rule`) per batch, its parameters pi[b], pf[b] per run. The runs are dealt to dims[D_CHUNKS] chunks (the
+    threads; run b to chunk b % chunks), each with its own `workspace`; every run's result depends on its inputs
+    only."""
     n = dims[D_N]
     n_runs = white.shape[0]
     n_chunks = max(1, min(dims[D_CHUNKS], n_runs))
-    ws_hx, ws_hy, ws_bs, ws_bq, ws_bv = workspace(n_chunks if use_async else 1, n if use_async else 1,
-                                                  n >= dims[D_CELL_MIN], 2 if dims[D_TIMED] != 0 else 1)
+    ws_hx, ws_hy, ws_bs, ws_bq, ws_bv = workspace(n_chunks, n, n >= dims[D_CELL_MIN], 2 if dims[D_TIMED] != 0 else 1)
     for c in prange(n_chunks):
         for b in range(c, n_runs, n_chunks):
-            if use_async:
-                out_covered[b] = simulate_run_async(
-                    white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims, layout, correct[b],
-                    out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
-                    ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1],
-                    ws_hx[c], ws_hy[c], ws_bs[c], ws_bq[c], ws_bv[c], rule, pi[b], pf[b],
-                )
-            else:
-                out_covered[b] = simulate_run(
-                    white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims, layout, correct[b],
-                    out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
-                    ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1], rule, pi[b], pf[b],
-                )
+            out_covered[b] = simulate_run_async(
+                white[b], x0[b], y0[b], th0[b], run_keys[b], ci[b], cf[b], phys, dims, layout, correct[b],
+                out_ri[b], out_rf[b], dec_step[b], dec_val[b], ser_pose[b], ser_belief[b], ser_state[b],
+                ser_dec[b], ser_cov[b], ser_read[b], msg_log[b], msg_count[b:b + 1],
+                ws_hx[c], ws_hy[c], ws_bs[c], ws_bq[c], ws_bv[c], rule, pi[b], pf[b],
+            )

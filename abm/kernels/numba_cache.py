@@ -37,3 +37,38 @@ def configure() -> str:
         pkg = Path(__file__).resolve().parent.parent  # the abm package
         os.environ["NUMBA_CACHE_DIR"] = str(pkg / "__pycache__" / f"numba-{source_hash(pkg)}")
     return os.environ["NUMBA_CACHE_DIR"]
+
+
+# The first command on a machine (or after an edit of a kernel source) compiles the kernels; it says so.
+DEFAULT_KERNEL = "events.simulate_batch"  # what a default `abm run` compiles (the event kernel only)
+COLD_COMPILE_S = 70  # measured 2026-12-18 on a 2-core machine: 71.6 s for a first `abm run` (the notice's estimate)
+
+
+def is_cold(name: str = DEFAULT_KERNEL) -> bool:
+    """Whether the on-disk cache has no compiled `name` (module.function) for these kernel sources."""
+    return not any(Path(configure()).glob(f"*/{name}-*.nbi"))
+
+
+def say_while_compiling(say, name: str = DEFAULT_KERNEL, every_s: float = 15.0) -> bool:
+    """On a cold cache: one line now, then one every `every_s` seconds until the kernel is compiled and cached
+    (a daemon thread watching the cache), then one with the time it took. Returns whether the cache was cold."""
+    import threading
+    import time
+
+    if not is_cold(name):
+        return False
+    t0 = time.monotonic()
+    say(f"abm: compiling the simulation kernels for this machine, once (later commands load them): "
+        f"about {COLD_COMPILE_S} s")
+
+    def watch():
+        next_say = every_s
+        while is_cold(name):
+            time.sleep(0.5)
+            if time.monotonic() - t0 >= next_say:
+                say(f"abm: compiling ... {time.monotonic() - t0:.0f} s")
+                next_say += every_s
+        say(f"abm: kernels compiled in {time.monotonic() - t0:.0f} s")
+
+    threading.Thread(target=watch, name="abm-compile-notice", daemon=True).start()
+    return True
