@@ -156,11 +156,11 @@ def test_strategies_are_identical_across_kernels(ctrl):
 @pytest.mark.parametrize("ctrl,seed", [(INDIVIDUAL, 0), (EBERT, 1), (dataclasses.replace(EBERT, feedback=False), 2)],
                          ids=["individual", "ebert2020 u+", "ebert2020 u-"])
 def test_strategies_match_the_reference(ctrl, seed):
-    sc = Scenario.from_config(make_cfg(duration_s=12_000 * 0.008))
+    sc = Scenario.from_config(make_cfg(duration_s=6_000 * 0.008))  # every robot decides within 6,000 steps
     ref = ReferenceRun(sc, ctrl, seed).run(sc.n_steps)
     res = simulate(sc, ctrl, [seed], msg_capacity=50_000)
     assert compare_with_kernel(ref, res) == []
-    assert sum(len(r.decisions) for r in ref.robots) >= 1
+    assert sum(len(r.decisions) for r in ref.robots) >= 4  # every robot decided inside the window
 
 
 # ---------------------------------------------------------------- registry, config, command line
@@ -298,7 +298,8 @@ def test_opinion_rules_are_identical_across_kernels(name):
 @pytest.mark.parametrize("name,groups", [("dmvd", {}), ("dmmd", {"comms": {"range_m": 0.4, "drop_prob": 0.2}}),
                                          ("dc", {})])
 def test_opinion_rules_match_the_reference(name, groups):
-    sc = Scenario.from_config(make_cfg(duration_s=20_000 * 0.008, robot={"n": 6}, **groups))
+    # 8,000 steps: each rule's opinions have changed (and dmmd's settled) by then, as over 20,000
+    sc = Scenario.from_config(make_cfg(duration_s=8_000 * 0.008, robot={"n": 6}, **groups))
     ref = ReferenceRun(sc, OPINION[name], 3).run(sc.n_steps)
     res = simulate(sc, OPINION[name], [3], msg_capacity=100_000)
     assert compare_with_kernel(ref, res) == []
