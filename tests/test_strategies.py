@@ -306,7 +306,20 @@ def test_opinion_rules_match_the_reference(name, groups):
     assert sum(len(r.decisions) for r in ref.robots) > 6  # opinions changed
 
 
-def test_optimize_with_a_strategy(tmp_path):
+def _optimize_here(capsys, *args) -> tuple[int, str, str]:
+    """`abm optimize ARGS` in this process (as tests/test_optimize_cli.py does): (exit status, stdout, stderr)."""
+    from abm import cli
+
+    code = 0
+    try:
+        cli.main(["abm", "optimize", *args])
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_optimize_with_a_strategy(tmp_path, capsys):
     """`abm optimize strategy=<name>` searches the walk and the strategy's searchable parameters
     (abm.pso.space): individual (tau, s, d_mm, h), ebert2020 (tau, s, d_mm, p_c), dmvd (tau, s, d_mm,
     explore_mean_s, dissemination_g_s); the pso rows name the strategy, unsearched columns are null."""
@@ -323,8 +336,8 @@ def test_optimize_with_a_strategy(tmp_path):
     empirical = {"individual": {"h": 0.0}, "ebert2020": {"p_c": 0.95},
                  "dmvd": {"explore_mean_s": 10.0, "dissemination_g_s": 10.0}}
     for name, params in searched.items():
-        p = _abm(*base, f"strategy={name}", f"out_dir={tmp_path / name}", cwd=tmp_path)
-        assert p.returncode == 0, p.stderr
+        code, out, err = _optimize_here(capsys, *base[1:], f"strategy={name}", f"out_dir={tmp_path / name}")
+        assert code == 0, err
         pso = store.scan(root, "pso").filter(pl.col("optimization_id") == name).collect()
         assert pso.height == 3 * 2 and set(pso["strategy"]) == {name}
         for col, (lo, hi) in params.items():
@@ -338,9 +351,11 @@ def test_optimize_with_a_strategy(tmp_path):
         assert "empirical" in set(val["candidate"]) and val.height == 2 * val["candidate"].n_unique()  # 2 held-out seeds
         emp = val.filter(pl.col("candidate") == "empirical")
         assert emp.select(*params).unique().rows() == [tuple(empirical[name].values())]
-        assert f"{next(iter(params))}=" in p.stdout and (tmp_path / name / "figure3.png").is_file()
+        assert f"{next(iter(params))}=" in out and (tmp_path / name / "figure3.png").is_file()
     # init/bounds overrides need one value per dimension of the strategy's space: one line, nothing written
-    p = _abm(*base, "strategy=dmvd", "pso.init_particle=[282,564,50,0]", f"out_dir={tmp_path / 'no'}", cwd=tmp_path)
-    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
-    assert p.returncode == 2 and len(lines) == 1 and "pso.init_particle=" in lines[0], p.stderr
+    code, out, err = _optimize_here(capsys, *base[1:], "strategy=dmvd", "pso.init_particle=[282,564,50,0]",
+                                    f"out_dir={tmp_path / 'no'}")
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and "pso.init_particle=" in lines[0], err
+    assert not (tmp_path / "no").exists()
     assert "explore_mean_s" in lines[0] and not (tmp_path / "no").exists()
