@@ -381,15 +381,18 @@ def _log_radio(rec: rr.RecordingStream, res: BatchResult, b: int, logged: int) -
     m = m[np.argsort(m[:, K.M_DELIVER_STEP], kind="stable")]  # already in delivery order; made sure
     send, deliver = m[:, K.M_SEND_STEP], m[:, K.M_DELIVER_STEP]
     sender, receiver, value = m[:, K.M_SENDER], m[:, K.M_RECEIVER], m[:, K.M_VALUE]
+    from abm import strategies
+
+    say = strategies.get(res.controllers[b].strategy).message_text  # (a rule's message: colour, opinion, ...)
     # deliveries, one row each, in log order (delivery step, sender, sequence)
-    text = [f"robot {s} -> robot {r}: {DECISION_NAMES[int(v)]} (sent step {k})"
+    text = [f"robot {s} -> robot {r}: {say(v)} (sent step {k})"
             for s, r, v, k in zip(sender.tolist(), receiver.tolist(), value.tolist(), send.tolist())]
     _send(rec, RADIO_DELIVERED, deliver, dt, rr.TextLog.columns(text=text, level=["DEBUG"] * logged))
     # broadcasts: one per (send step, sender) among the logged deliveries
     keys, first, inverse = np.unique(np.stack([send, sender], axis=1), axis=0, return_index=True,
                                      return_inverse=True)
     n_recv = np.bincount(inverse.reshape(-1), minlength=len(keys))
-    text = [f"robot {s} broadcasts {DECISION_NAMES[int(v)]} ({c} receivers)"
+    text = [f"robot {s} broadcasts {say(v)} ({c} receivers)"
             for s, v, c in zip(keys[:, 1].tolist(), value[first].tolist(), n_recv.tolist())]
     _send(rec, RADIO_SENT, keys[:, 0], dt, rr.TextLog.columns(text=text, level=["DEBUG"] * len(keys)))
     # links in the arena: the deliveries of one step, from the sender's pose at its send step to the
@@ -408,7 +411,7 @@ def _log_radio(rec: rr.RecordingStream, res: BatchResult, b: int, logged: int) -
     # (in delivery order) stay aligned with the reordered row lengths
     order = np.argsort(all_steps, kind="stable")
     _send(rec, RADIO_LINKS, all_steps[order], dt, rr.Arrows2D.columns(
-        origins=a, vectors=z - a, colors=MESSAGE_COLOURS[value.astype(np.intp)],
+        origins=a, vectors=z - a, colors=MESSAGE_COLOURS[(value & 1).astype(np.intp)],  # (the colour: its lowest bit)
         radii=np.full(logged, 0.0015, np.float32)).partition(lengths[order]))
 
 

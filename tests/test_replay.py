@@ -329,3 +329,17 @@ def test_cli_bad_value_one_line_error_no_file(tmp_path):
     assert len(err) == 1 and err[0].startswith("abm replay: error:") and "record.rrd_every_steps" in err[0]
     assert p.stdout.strip() == ""
     assert not rrd.exists() or not list(rrd.iterdir())
+
+
+@pytest.mark.parametrize("name", ["dmvd", "kunanimity"])
+def test_an_opinion_rules_radio_is_shown_as_opinions(tmp_path, name):
+    """A rule's broadcast is not a colour (the opinion rules send opinion | k | m): the replay writes what the
+    rule's declaration says it means (Strategy.describe_message), built-in or plug-in."""
+    from abm import strategies
+
+    cfg = _cfg(tmp_path, duration_s=40.0)
+    cfg.controller = strategies.get(name).controller(dataclasses.replace(cfg.controller, tau=28))
+    (rep,) = replay.replay_runs(cfg)
+    rows = _read(rep.path)[replay.RADIO_DELIVERED]["rows"]
+    texts = [t for cell in rows.column("TextLog:text").to_pylist() for t in (cell if isinstance(cell, list) else [cell])]
+    assert len(texts) > 10 and all("rho = " in t and ("white" in t or "black" in t) for t in texts)

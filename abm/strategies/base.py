@@ -76,6 +76,14 @@ class Strategy:
     float_slots: tuple[str, ...] = ()  # names of its per-robot float64 state slots (sf columns)
     source: str = "built-in"  # or "package <distribution>" for a plug-in
     module: str = ""
+    # value -> text for replays (None: a colour, 0 black / 1 white); replays colour a message by its lowest bit
+    describe_message: Any = None
+
+    def message_text(self, value: int) -> str:
+        """A broadcast's value as a replay shows it."""
+        if self.describe_message is not None:
+            return str(self.describe_message(int(value)))
+        return {0: "black", 1: "white"}.get(int(value), str(int(value)))
 
     def __post_init__(self):
         validate_declaration(self)
@@ -169,6 +177,8 @@ def validate_declaration(s: Strategy) -> None:
     for slots in (s.int_slots, s.float_slots):
         if len(set(slots)) != len(slots):
             raise ValueError(f"strategy {s.name}: a state slot is declared twice ({slots})")
+    if s.describe_message is not None and not callable(s.describe_message):
+        raise ValueError(f"strategy {s.name}: describe_message must be a function of a message value")
     if not isinstance(s.hooks, Hooks):
         raise ValueError(f"strategy {s.name}: hooks must be abm.strategies.interface.Hooks({', '.join(HOOK_NAMES)})")
     check_hooks(s.hooks)

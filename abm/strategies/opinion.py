@@ -71,6 +71,12 @@ def encode(opinion, k, m):
     return opinion | (k << 1) | (m << 32)
 
 
+def describe(value: int) -> str:
+    """A broadcast as text: its opinion and quality (replays)."""
+    op, k, m = value & 1, (value >> 1) & 0x7FFFFFFF, value >> 32
+    return f"{'white' if op else 'black'} (rho = {k}/{m})"
+
+
 @hook("init")
 def init(n, key, si, sf, pi, pf, decision, ri, dec_step, dec_val, timer_next, timer_wait):
     """Initial opinions split half/half at random (the robots ranked by a hash; with n odd the middle
