@@ -14,7 +14,7 @@ default p_c = 0.95.
 """
 
 from abm.kernels.controller import SIDE_NONE, credible_change
-from abm.kernels.layout import CHECK, R_CONSUMED, RW
+from abm.kernels.layout import CHECK, RW
 from abm.strategies import chiu2023
 from abm.strategies.base import Param, Strategy
 from abm.strategies.interface import Hooks, hook, no_init, no_observe, no_receive, no_timer
@@ -24,13 +24,7 @@ from abm.strategies.interface import Hooks, hook, no_init, no_observe, no_receiv
 def pull(i, t, key, si, sf, pi, pf, alpha, beta, inbox_white, inbox_n, ri, pulled_a, pulled_b, side, decision,
          obs_start, theta, p_c):
     """PULL: chiu2023's, but a decided robot only consumes (its decision is final) and goes on walking."""
-    alpha[i] += inbox_white[i]
-    beta[i] += inbox_n[i] - inbox_white[i]
-    ri[i, R_CONSUMED] += inbox_n[i]
-    inbox_white[i] = 0
-    inbox_n[i] = 0
-    pulled_a[i] = alpha[i]
-    pulled_b[i] = beta[i]
+    chiu2023.consume_inbox(i, alpha, beta, inbox_white, inbox_n, ri, pulled_a, pulled_b)
     if decision[i] != -1:
         side[i] = SIDE_NONE
     else:
