@@ -152,16 +152,20 @@ def test_compact_survives_kill_9_at_any_moment(many_parts, tmp_path):
     t0 = time.perf_counter()
     assert _abm(*args, f"store.root={probe}", cwd=tmp_path).returncode == 0
     whole = time.perf_counter() - t0
+    t0 = time.perf_counter()  # the same command once more: start-up and listing alone
+    assert "nothing to do" in _abm(*args, f"store.root={probe}", cwd=tmp_path).stdout
+    startup = min(time.perf_counter() - t0, 0.7 * whole)
     seen_leftovers = 0
     env = dict(os.environ, NUMBA_NUM_THREADS="2")
-    for k in range(10):
+    for k in range(6):  # kills spread over the compaction proper (10 % .. 95 % past the start-up), none wasted on it
         proc = subprocess.Popen([ABM, *args, f"store.root={root}"], cwd=tmp_path, env=env,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(whole * (0.35 + 0.065 * k))
+        time.sleep(startup + (whole - startup) * (0.1 + 0.17 * k))
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         _assert_same(expected, _snapshot(root))
-        seen_leftovers += any(p.kind in ("unfinished_compaction", "superseded") for p in store_admin.verify(root))
+        if not seen_leftovers:  # (verify reads every part: one kill seen inside a compaction is what is asked)
+            seen_leftovers += any(p.kind in ("unfinished_compaction", "superseded") for p in store_admin.verify(root))
     assert seen_leftovers >= 1  # some kills did land inside a compaction
     assert _abm(*args, f"store.root={root}", cwd=tmp_path).returncode == 0
     assert not [p for p in store_admin.verify(root) if p.kind != "stale_tmp"]
@@ -197,16 +201,19 @@ def test_readers_during_a_compaction_see_the_old_or_the_new_set(many_parts, tmp_
 
 
 def test_store_verb_bad_input(tmp_path):
-    p = _abm("store", "compact", f"store.root={tmp_path}", cwd=tmp_path)
-    assert p.returncode == 2 and "campaign=None is invalid" in p.stderr
-    p = _abm("store", "info", f"store.root={tmp_path / 'nope'}", cwd=tmp_path)
-    assert p.returncode == 2 and "store.root=" in p.stderr and "existing store folder" in p.stderr
-    p = _abm("store", "tidy", cwd=tmp_path)
-    assert p.returncode == 2 and "action 'tidy' is unknown" in p.stderr
-    root = tmp_path / "s"
+    root, empty = tmp_path / "s", tmp_path / "empty"
     shutil.copytree(FIXTURE, root)
-    p = _abm("store", "compact", f"store.root={root}", "campaign=nope", cwd=tmp_path)
-    assert p.returncode == 2 and "campaign='nope' has no parts" in p.stderr
+    empty.mkdir()
+    cases = [(["compact", f"store.root={empty}"], ["campaign=None is invalid"]),
+             (["info", f"store.root={tmp_path / 'nope'}"], ["store.root=", "existing store folder"]),
+             (["tidy"], ["action 'tidy' is unknown"]),
+             (["compact", f"store.root={root}", "campaign=nope"], ["campaign='nope' has no parts"])]
+    env = dict(os.environ, NUMBA_NUM_THREADS="2")
+    procs = [subprocess.Popen([ABM, "store", *args], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for args, _ in cases]  # side by side
+    for (args, wanted), proc in zip(cases, procs):
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == 2 and all(w in err for w in wanted), (args, err)
 
 
 def test_a_compaction_interrupted_after_an_earlier_ones_cleanup_loses_and_doubles_nothing(many_parts, tmp_path):
