@@ -210,7 +210,10 @@ def test_study_cells_correlations_and_intervals_by_hand(tmp_path):
 def campaign(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("difficulty")
     env = dict(os.environ, NUMBA_NUM_THREADS="2")
+    # three of the preset's six groups (a baseline and its optimized group among them): the figures, most of the
+    # time here, are drawn per group; the preset itself is test_the_difficulty_grid_composes's
     args = ["evaluate", "grid=difficulty", "n_seeds=2", "sim.duration_s=30", "grid.fill_ratios=[0.48,0.60]",
+            "grid.groups=[u-/empirical,u+/empirical,u+/optimized_u_plus]",
             f"store.root={tmp / 'store'}", f"out_dir={tmp / 'eval'}", "progress=false", "n_boot=100"]
     p = subprocess.run([ABM, *args], capture_output=True, text=True, cwd=tmp, env=env, timeout=600)
     assert p.returncode == 0, p.stderr
@@ -219,7 +222,7 @@ def campaign(tmp_path_factory):
 
 def test_evaluate_grid_difficulty_writes_the_study(campaign):
     tmp, out = campaign
-    assert "campaign 'difficulty': 120 runs in the grid" in out and "Best predictor of the error rate" in out
+    assert "campaign 'difficulty': 60 runs in the grid" in out and "Best predictor of the error rate" in out
     folder = tmp / "eval" / "difficulty"
     names = {p.name for p in folder.iterdir()}
     assert {"summary.md", "difficulty.md", "difficulty_cells.parquet", "difficulty_pooled.parquet",
@@ -227,13 +230,13 @@ def test_evaluate_grid_difficulty_writes_the_study(campaign):
             "surface_gallery.png", "figure4_fitness.png"} <= names
     assert "figure5_belief.png" not in names  # no series in the difficulty grid
     cells = pl.read_parquet(folder / "difficulty_cells.parquet")
-    assert cells.height == 6 * 5 * 2 and set(cells["surface"]) == {
+    assert cells.height == 3 * 5 * 2 and set(cells["surface"]) == {
         "random", "blocks:side=2", "blocks:side=4", "blocks:side=8", "stripes:width=4,orientation=vertical"}
     # clustering grows with the patch side, as stored per run
     moran = dict(cells.group_by("surface").agg(pl.col("moran_i").mean()).iter_rows())
     assert moran["random"] < moran["blocks:side=2"] < moran["blocks:side=4"] < moran["blocks:side=8"]
     runs = store.scan(tmp / "store", "runs", "difficulty").collect()
-    assert runs.height == 120 and runs["moran_i"].null_count() == 0
+    assert runs.height == 60 and runs["moran_i"].null_count() == 0
 
 
 def _execute(store_root, campaign_name, monkeypatch):
