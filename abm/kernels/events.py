@@ -359,7 +359,33 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     """One run (no message log); same outputs as `kernel.simulate_run` (`rule`, pi, pf: the strategy's hooks and
     packed parameters).
     hx, hy [n, h_len] and b_sender, b_seq, b_val [h_len, n] (h_len = history_length) are scratch (`workspace`):
-    their contents on entry do not matter (nothing is read before this run writes it)."""
+    their contents on entry do not matter (nothing is read before this run writes it).
+
+    Map (lines of this file). The loop is written out, not split into a function per phase: the per-step code
+    factored into shared inlined helpers measured 10-20 % slower here (abm.kernels.stepped's docstring), and a
+    call per phase would pass some forty arrays (reference counts: abm.kernels.stepped).
+       389       constants and reaches: sensing skip bounds, r_contact, r_rw, r_ca, r_alone
+       437       per-robot state: poses, motion segments, FSM counters, Beta posteriors, decisions, keys
+       494       the strategy's state (si, sf), its keys, timer_next / timer_wait, init hook
+       510       clocks, pose history rings, per-step send buckets, neighbour buffers
+       530       series samples (per robot, or a barrier when readings are recorded)
+       545       large swarms: cell list, clock heap, candidate radius; radio rings and running totals
+       581       scheduler loop: the robot j with the lowest clock
+       592         sends of steps every robot has passed enter the inboxes (or the hearing rule's receive)
+       630         how far robot j may run: history, barrier sample, its next sample
+       639         the robots that may matter to it (all, or the cell list's)
+       645       robot j's run, until it must wait:
+       659         its timed event (the strategy's timer; waits for messages where timer_wait says so)
+       678         the observation cycle (PAUSE, OBS, SEND) in one go
+       710         closed-form walk and pause stretches: the segment, neighbours out of reach, walls
+                       (skip.wall_trivial_steps), a step into CA at the end
+       828         the stretch applied: history, pose, walk counters, phase, clock
+       903         robots pressed together stand still together (static_cluster_steps)
+       966         one step taken alone: waits (PULL), the neighbours it senses or touches, alone_until
+      1048         its FSM transition (RW, CA, PAUSE, OBS: observe hook, SEND: message hook, PULL: pull hook,
+                       CHECK)
+      1128         its move, contact against the neighbours' poses
+      1164       the end: a hearing rule's last sends, the last samples, covered tiles, beliefs, outputs"""
     n = dims[D_N]
     n_tiles = dims[D_TILES]
     n_steps = dims[D_STEPS]
