@@ -97,7 +97,7 @@ def test_plan_rejects_bad_grids(tmp_path, groups, fill_ratios, match):
 
 # --- the command -----------------------------------------------------------------------------------
 
-def test_cli_small_grid_then_rerun_skips_everything(tmp_path):
+def test_cli_small_grid_then_rerun_skips_everything(tmp_path, capsys):
     root, out = tmp_path / "store", tmp_path / "out"
     args = ["evaluate", "n_seeds=3", "sim.duration_s=30", "grid.fill_ratios=[0.52]", f"store.root={root}",
             f"out_dir={out}", "campaign=small", "n_boot=200"]
@@ -120,8 +120,10 @@ def test_cli_small_grid_then_rerun_skips_everything(tmp_path):
     assert "| u+/optimized_u_plus | 0.52 | 3 |" in first.stdout
     assert (folder / "summary.md").read_text().count("| u-/") == 2
     n_parts = {t: len(parts(root, t)) for t in ("runs", "robots", "decisions", "series")}
-    again = abm(*args, cwd=tmp_path)
-    assert "12 already stored, 0 to run" in again.stdout
+    from abm import cli
+
+    cli.main(["abm", *args])  # the rerun in this process: what it prints and writes, not how the process ends
+    assert "12 already stored, 0 to run" in capsys.readouterr().out
     assert {t: len(parts(root, t)) for t in n_parts} == n_parts
     assert pl.read_parquet(folder / "summary.parquet").equals(summary)  # reproducible bootstrap
 
@@ -130,7 +132,8 @@ def test_resume_after_sigkill_loses_nothing_and_duplicates_nothing(tmp_path):
     root = tmp_path / "store"
     n_runs = 4 * 16
     args = ["evaluate", "n_seeds=16", "sim.duration_s=600", "grid.fill_ratios=[0.48]", "sim.batch_size=1",
-            f"store.root={root}", f"out_dir={tmp_path / 'out'}", "campaign=k", "progress=false"]
+            f"store.root={root}", f"out_dir={tmp_path / 'out'}", "campaign=k", "progress=false",
+            "report=false"]  # (the report is test_cli_small_grid_then_rerun_skips_everything's)
     kills = 0
     for target in (3, 20):  # kill after a few chunks, then again further on
         proc = subprocess.Popen([*ABM, *args], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
