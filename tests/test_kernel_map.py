@@ -32,3 +32,25 @@ def test_the_event_loops_map_points_at_its_lines():
         assert code in lines[n - 1], f"map line {n} ({text!r}) points at {lines[n - 1].strip()!r}"
         assert n > previous
         previous = n
+
+
+STEPPED = [("constants", "dims[D_N]"), ("cell list", "cell list"), ("poses", "pose and motion"), ("FSM", "controller"),
+           ("strategy", "the strategy"), ("stream keys", "stream keys"), ("event queue", "radio event queue"),
+           ("clocks", "event mode"), ("step loop", "while True"), ("next step", "if events"), ("(1)", "(1) radio"),
+           ("series sample", "series sample"), ("positions", "if not use_cells"), ("(2)", "(2) one FSM"),
+           ("timed event", "strat_next[i]"), ("(3)", "(3) moves"), ("next event", "if events"),
+           ("outputs", "write_outputs")]
+
+
+def test_the_stepped_loops_map_points_at_its_lines():
+    from abm.kernels import stepped
+
+    doc = stepped.simulate_run.py_func.__doc__
+    entries = re.findall(r"^\s+(\d+)\s{3,}(\S.*)$", doc, re.M)
+    assert len(entries) == len(STEPPED)
+    lines = inspect.getsource(stepped).splitlines()
+    previous = 0
+    for (number, text), (word, code) in zip(entries, STEPPED):
+        n = int(number)
+        assert word in text and code in lines[n - 1] and n > previous, (n, text, lines[n - 1].strip())
+        previous = n

@@ -103,7 +103,28 @@ def simulate_run(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, correc
                  out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
                  ser_cov, ser_read, msg_log, msg_count, rule, pi, pf):
     """One run from its initial poses to the end; writes into the given output slices. `rule`: the strategy's
-    hooks (abm.strategies.interface.Hooks), pi and pf its packed parameters."""
+    hooks (abm.strategies.interface.Hooks), pi and pf its packed parameters.
+
+    Map (lines of this file; written out, see the module docstring):
+       128       constants: sensing skip bounds, contact distance, radio range
+       169       the cell list (large swarms)
+       183       poses and motion segments
+       205       FSM counters, Beta posteriors, decisions, records
+       231       the strategy's state (si, sf), keys, timer_next, init hook
+       244       per-robot stream keys
+       254       the radio's event queue (FIFO ring)
+       266       the synchronous event mode's clocks (sim.kernel=events with message logs)
+       274       the step loop:
+       275         event mode: the next step anyone must take; every robot brought to its start
+       305         (1) deliveries due at t (inbox counts, or the hearing rule's receive)
+       325         the series sample at the start of step t
+       351         the start-of-step positions each robot senses (all, or the cell list)
+       365         (2) one FSM transition per robot in index order:
+       378           its timed event, then RW, CA, PAUSE, OBS (observe hook), SEND (message hook),
+                         PULL (pull hook), CHECK
+       463         (3) moves in index order, contact blocking
+       506         event mode: each active robot's next event (skip.trivial_steps, its timer)
+       520       outputs"""
     n = dims[D_N]
     n_tiles = dims[D_TILES]
     n_steps = dims[D_STEPS]
