@@ -8,11 +8,10 @@ import time
 from abm.kernels import numba_cache
 
 
-def test_a_cold_cache_is_announced_and_followed_until_the_kernel_is_cached(tmp_path, monkeypatch):
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+def test_a_cold_cache_is_announced_and_followed_until_the_kernel_is_cached(tmp_path):
     lines: list[str] = []
-    assert numba_cache.is_cold()
-    assert numba_cache.say_while_compiling(lines.append, every_s=0.6)
+    assert numba_cache.is_cold(cache_dir=str(tmp_path))
+    assert numba_cache.say_while_compiling(lines.append, every_s=0.6, cache_dir=str(tmp_path))
     assert len(lines) == 1 and "compiling the simulation kernels" in lines[0] and "about" in lines[0]
     time.sleep(1.5)
     assert any(ln.startswith("abm: compiling ...") for ln in lines[1:])
@@ -23,6 +22,7 @@ def test_a_cold_cache_is_announced_and_followed_until_the_kernel_is_cached(tmp_p
     while not lines[-1].startswith("abm: kernels compiled") and time.monotonic() < deadline:
         time.sleep(0.1)
     assert lines[-1].startswith("abm: kernels compiled")
-    assert not numba_cache.is_cold()
+    assert not numba_cache.is_cold(cache_dir=str(tmp_path))
     quiet: list[str] = []
-    assert not numba_cache.say_while_compiling(quiet.append) and quiet == []
+    assert not numba_cache.say_while_compiling(quiet.append, cache_dir=str(tmp_path)) and quiet == []
+    assert not numba_cache.is_cold()  # this process's own cache: the session compiled the event kernel

@@ -44,18 +44,18 @@ DEFAULT_KERNEL = "events.simulate_batch"  # what a default `abm run` compiles (t
 COLD_COMPILE_S = 70  # measured 2026-12-18 on a 2-core machine: 71.6 s for a first `abm run` (the notice's estimate)
 
 
-def is_cold(name: str = DEFAULT_KERNEL) -> bool:
-    """Whether the on-disk cache has no compiled `name` (module.function) for these kernel sources."""
-    return not any(Path(configure()).glob(f"*/{name}-*.nbi"))
+def is_cold(name: str = DEFAULT_KERNEL, cache_dir: str | None = None) -> bool:
+    """Whether the on-disk cache (default: this process's) has no compiled `name` (module.function)."""
+    return not any(Path(cache_dir or configure()).glob(f"*/{name}-*.nbi"))
 
 
-def say_while_compiling(say, name: str = DEFAULT_KERNEL, every_s: float = 15.0) -> bool:
+def say_while_compiling(say, name: str = DEFAULT_KERNEL, every_s: float = 15.0, cache_dir: str | None = None) -> bool:
     """On a cold cache: one line now, then one every `every_s` seconds until the kernel is compiled and cached
     (a daemon thread watching the cache), then one with the time it took. Returns whether the cache was cold."""
     import threading
     import time
 
-    if not is_cold(name):
+    if not is_cold(name, cache_dir):
         return False
     t0 = time.monotonic()
     say(f"abm: compiling the simulation kernels for this machine, once (later commands load them): "
@@ -63,7 +63,7 @@ def say_while_compiling(say, name: str = DEFAULT_KERNEL, every_s: float = 15.0) 
 
     def watch():
         next_say = every_s
-        while is_cold(name):
+        while is_cold(name, cache_dir):
             time.sleep(0.5)
             if time.monotonic() - t0 >= next_say:
                 say(f"abm: compiling ... {time.monotonic() - t0:.0f} s")
