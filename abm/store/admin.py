@@ -238,30 +238,38 @@ def _scan(root: Path, full: bool, campaign: str | None, notes: list[str]) -> _Sc
     return _Scan(problems, good, visible)
 
 
+def _incomplete_ids(runs: list[store.Part], robots: list[store.Part], decisions: list[store.Part],
+                    series: list[store.Part]) -> list[str]:
+    """The stored runs with rows missing from `robots` (a run has n_robots of them), `decisions` (as many as its
+    robots' n_decisions add up to) or `series` (runs.series_rows, where recorded): what a lost part that held
+    many runs leaves behind."""
+    return (store.frame_of(runs, "runs").select("run_id", "n_robots", "series_rows").unique("run_id")
+            .join(store.frame_of(robots, "robots").group_by("run_id")
+                  .agg(pl.len().alias("n_rob"), pl.col("n_decisions").sum().alias("n_dec_expected")),
+                  on="run_id", how="left")
+            .join(store.frame_of(decisions, "decisions").group_by("run_id").agg(pl.len().alias("n_dec")),
+                  on="run_id", how="left")
+            .join(store.frame_of(series, "series").group_by("run_id").agg(pl.len().alias("n_ser")),
+                  on="run_id", how="left")
+            .with_columns(pl.col("n_rob", "n_dec", "n_dec_expected", "n_ser").fill_null(0))
+            .filter((pl.col("n_rob") != pl.col("n_robots")) | (pl.col("n_dec") != pl.col("n_dec_expected"))
+                    | (pl.col("series_rows").is_not_null() & (pl.col("n_ser") != pl.col("series_rows"))))
+            .collect()["run_id"].to_list())
+
+
 def _incomplete(root: Path, visible: dict[str, list[store.Part]], blind: set[str]) -> list[Problem]:
-    """Stored runs with rows missing from `robots` (a run has n_robots of them) or `decisions` (as many
-    as its robots' n_decisions add up to): what a lost part that held many runs leaves behind."""
+    """A problem per campaign with stored runs that lack rows (`_incomplete_ids`)."""
     out = []
     if "*" in blind:
         return []
     camps = sorted({p.campaign for p in visible.get("runs", [])} - blind)
     for camp in camps:
-        runs = (store.frame_of([p for p in visible["runs"] if p.campaign == camp], "runs")
-                .select("run_id", "n_robots").unique("run_id"))
-        robots = store.frame_of([p for p in visible.get("robots", []) if p.campaign == camp], "robots")
-        decisions = store.frame_of([p for p in visible.get("decisions", []) if p.campaign == camp], "decisions")
-        counts = (runs.join(robots.group_by("run_id").agg(pl.len().alias("n_rob"),
-                                                          pl.col("n_decisions").sum().alias("n_dec_expected")),
-                            on="run_id", how="left")
-                  .join(decisions.group_by("run_id").agg(pl.len().alias("n_dec")), on="run_id", how="left")
-                  .with_columns(pl.col("n_rob", "n_dec", "n_dec_expected").fill_null(0))
-                  .filter((pl.col("n_rob") != pl.col("n_robots")) | (pl.col("n_dec") != pl.col("n_dec_expected")))
-                  .collect())
-        if counts.height:
-            ids = counts["run_id"].to_list()
-            out.append(Problem("incomplete_runs", None, f"{len(ids)} stored run(s) lack rows in robots or decisions "
-                               f"(first: {ids[0]}); repair takes them out of the store so that a resume runs them "
-                               "again", "runs", camp))
+        parts = {t: [p for p in visible.get(t, []) if p.campaign == camp] for t in RUN_TABLES}
+        ids = _incomplete_ids(parts["runs"], parts["robots"], parts["decisions"], parts["series"])
+        if ids:
+            out.append(Problem("incomplete_runs", None, f"{len(ids)} stored run(s) lack rows in robots, decisions "
+                               f"or series (first: {ids[0]}); repair takes them out of the store so that a resume "
+                               "runs them again", "runs", camp))
     return out
 
 
@@ -519,15 +527,8 @@ def _take_out_incomplete(root: Path, q: _Quarantine, campaign: str) -> list[Path
     bad = [p for p in scan.problems if p.kind == "incomplete_runs"]
     if not bad:
         return []
-    runs = store.frame_of(scan.visible["runs"], "runs").select("run_id", "n_robots").unique("run_id")
-    robots = store.frame_of(scan.visible["robots"], "robots")
-    decisions = store.frame_of(scan.visible["decisions"], "decisions")
-    ids = (runs.join(robots.group_by("run_id").agg(pl.len().alias("n_rob"), pl.col("n_decisions").sum().alias("x")),
-                     on="run_id", how="left")
-           .join(decisions.group_by("run_id").agg(pl.len().alias("n_dec")), on="run_id", how="left")
-           .with_columns(pl.col("n_rob", "n_dec", "x").fill_null(0))
-           .filter((pl.col("n_rob") != pl.col("n_robots")) | (pl.col("n_dec") != pl.col("x")))
-           .collect()["run_id"])
+    v = scan.visible
+    ids = _incomplete_ids(v.get("runs", []), v.get("robots", []), v.get("decisions", []), v.get("series", []))
     drop = pl.Series(ids, dtype=pl.String).implode()
     files: list[Path] = []
     for table in [t for t in RUN_TABLES if t != "runs"] + ["runs"]:

@@ -95,6 +95,7 @@ def result_tables(res, *, run_ids: Sequence[str], config_hashes: Sequence[str], 
         "first_decision_s": pl.Series(first_s).fill_nan(None),
         "n_decisions": n_decisions,
         "strategy_params": _strategy_params(ctrls),
+        "series_rows": np.full(b, 0 if res.series_pose is None else res.series_pose.shape[1] * n, np.int64),
     })
     ids = pl.Series("run_id", list(run_ids), dtype=pl.String)
     rid = ids.gather(np.repeat(np.arange(b), n))  # gathered in polars: no Python string per row

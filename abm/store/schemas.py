@@ -27,7 +27,8 @@ Version 5 (issue 26): strategies are plug-ins, so no strategy may need a column 
 holds every declared parameter of the run's strategy with its value (JSON, keys sorted; null in older parts,
 which did not record it: their strategy's parameters are the controller columns and config_hash). In `pso` and
 `validation`, `strategy_params` holds the searched parameters that have no typed column above (JSON; null where
-there are none): a plug-in's searchable parameters need no schema change.
+there are none): a plug-in's searchable parameters need no schema change. `runs.series_rows`: how many
+`series` rows the run wrote (verify counts them; null in older parts).
 """
 
 from __future__ import annotations
@@ -89,6 +90,9 @@ TABLES: dict[str, list[Column]] = {
         Column("first_decision_s", _F64, added_in=3),  # the swarm's first decision; null: none
         Column("n_decisions", _I64, added_in=3),  # decision changes of all robots (first decisions included)
         Column("strategy_params", _STR, added_in=5),  # issue 26: the strategy's parameters by name (JSON)
+        # issue 27: the series rows the run wrote (0: none), so verify finds a run whose series rows a lost part
+        # took (null in older parts: not checked)
+        Column("series_rows", _I64, added_in=5),
     ],
     "robots": _cols(1, ("run_id", _STR), ("robot", _I32), ("final_decision", _I8), ("first_decision", _I8),
                     ("n_decisions", _I64), ("first_decision_s", _F64), ("last_decision_s", _F64),
