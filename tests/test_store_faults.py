@@ -75,17 +75,35 @@ def _flip_a_data_byte(path: Path) -> None:
     path.write_bytes(bytes(data))
 
 
+def _side_by_side(*commands, cwd) -> list[subprocess.CompletedProcess]:
+    """`abm` commands that only read (or only refuse), started together: their exit status, stdout, stderr."""
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    procs = [subprocess.Popen([ABM, *args], cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for args in commands]
+    done = []
+    for p in procs:
+        out, err = p.communicate(timeout=300)
+        done.append(subprocess.CompletedProcess(p.args, p.returncode, out, err))
+    return done
+
+
+def _run_here(root: Path, campaign: str) -> None:
+    """The resume `abm run` in this process: what it stores is the point, not how its process ends."""
+    from abm import cli
+
+    cli.main(["abm", "run", f"store.root={root}", f"campaign={campaign}", *RUN])
+
+
 def _assert_whole_after_repair_and_resume(clean: Path, root: Path, campaigns) -> None:
-    v = _abm("store", "verify", f"store.root={root}", cwd=root.parent)
+    v, i = _side_by_side(["store", "verify", f"store.root={root}"], ["store", "info", f"store.root={root}"],
+                         cwd=root.parent)
     assert v.returncode == 1, v.stdout + v.stderr  # problems found, not a refusal (exit 2)
-    i = _abm("store", "info", f"store.root={root}", cwd=root.parent)
     assert i.returncode == 0, i.stderr
     r = _abm("store", "repair", f"store.root={root}", cwd=root.parent)
     assert r.returncode == 0, r.stdout + r.stderr
     assert store_admin.verify(root) == []
     for camp in campaigns:  # a resume runs again what repair took out; every run then has all its rows
-        p = _abm("run", f"store.root={root}", f"campaign={camp}", *RUN, cwd=root.parent)
-        assert p.returncode == 0, p.stderr
+        _run_here(root, camp)
     want = _snapshot(clean, "a")
     for camp in campaigns:
         got = _snapshot(root, camp)
@@ -147,7 +165,7 @@ def test_a_bad_part_of_any_run_table_takes_its_batch_out(clean, tmp_path):
     assert (root / "_quarantine").is_dir() and not ser.exists()
     assert store.scan(root, "runs", "s").collect().height == 4  # the batch of 2 runs un-committed
     for camp in ("r", "s", "d"):
-        assert _abm("run", f"store.root={root}", f"campaign={camp}", *RUN, cwd=tmp_path).returncode == 0
+        _run_here(root, camp)
         got, want = _snapshot(root, camp), _snapshot(clean, "a")
         assert all(got[t].equals(want[t]) for t in KEYS), camp
     assert store_admin.verify(root) == []
@@ -200,15 +218,15 @@ def test_the_root_is_a_store(clean, tmp_path):
     (project / "README.md").write_text("hello\n")
     shutil.copytree(clean / "runs", project / "runs")
     before = sorted(str(p.relative_to(project)) for p in project.rglob("*"))
-    for verb in ("repair", "verify", "compact campaign=a", "info"):
-        p = _abm("store", *verb.split(), "store.root=.", cwd=project)
+    verbs = ("repair", "verify", "compact campaign=a", "info")
+    refusals = _side_by_side(*[["store", *verb.split(), "store.root=."] for verb in verbs],
+                             ["store", "repair", "store.root="], ["store", "info", "store.root="],
+                             ["run", "store.root=", "n_seeds=1", "sim.duration_s=1", "progress=false"], cwd=project)
+    for verb, p in zip(verbs, refusals):
         assert p.returncode == 2 and "is not an abm store" in _one_line(p.stderr), (verb, p.stderr)
     assert sorted(str(p.relative_to(project)) for p in project.rglob("*")) == before  # nothing moved
-    for verb in ("repair", "info"):
-        p = _abm("store", verb, "store.root=", cwd=project)
-        assert p.returncode == 2 and "empty path" in _one_line(p.stderr)
-    p = _abm("run", "store.root=", "n_seeds=1", "sim.duration_s=1", "progress=false", cwd=project)
-    assert p.returncode == 2 and "empty path" in _one_line(p.stderr)
+    for p in refusals[len(verbs):]:
+        assert p.returncode == 2 and "empty path" in _one_line(p.stderr), (p.args, p.stderr)
 
     other = tmp_path / "other"  # a second store; the first links its robots table into it
     shutil.copytree(clean, other)
