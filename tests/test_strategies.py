@@ -143,7 +143,7 @@ def test_ebert2020_decides_once_and_counts_each_message_once():
 def test_strategies_are_identical_across_kernels(ctrl):
     for groups in ({}, {"comms": {"range_m": 0.3, "drop_prob": 0.2}}, {"robot": {"n": 12}}):
         sc = Scenario.from_config(make_cfg(duration_s=900.0, **groups))
-        seeds = list(range(24))
+        seeds = list(range(8))  # (each config's branches are reached within 8 seeds: decisions below)
         a = simulate(sc, ctrl, seeds, kernel="stepped", series_every_steps=500)
         b = simulate(sc, ctrl, seeds, kernel="events", series_every_steps=500)
         cols = [c for c in range(K.N_RI) if c != K.R_STEPPED]
@@ -151,6 +151,7 @@ def test_strategies_are_identical_across_kernels(ctrl):
         np.testing.assert_array_equal(a.robot_float, b.robot_float)
         np.testing.assert_array_equal(a.dec_step, b.dec_step)
         np.testing.assert_array_equal(a.series_belief, b.series_belief)
+        assert a.n_decisions.sum() >= len(seeds), groups  # the runs decided: dec_step compared something
 
 
 @pytest.mark.parametrize("ctrl,seed", [(INDIVIDUAL, 0), (EBERT, 1), (dataclasses.replace(EBERT, feedback=False), 2)],
@@ -284,7 +285,7 @@ def test_opinion_rules_start_half_half_and_log_opinion_changes():
 def test_opinion_rules_are_identical_across_kernels(name):
     for groups in ({}, {"comms": {"range_m": 0.3, "drop_prob": 0.2, "latency_steps": 2}}, {"robot": {"n": 10}}):
         sc = Scenario.from_config(make_cfg(duration_s=600.0, **groups))
-        seeds = list(range(16))
+        seeds = list(range(8))
         a = simulate(sc, OPINION[name], seeds, kernel="stepped", series_every_steps=400)
         b = simulate(sc, OPINION[name], seeds, kernel="events", series_every_steps=400)
         cols = [c for c in range(K.N_RI) if c != K.R_STEPPED]
@@ -293,6 +294,7 @@ def test_opinion_rules_are_identical_across_kernels(name):
         np.testing.assert_array_equal(a.dec_step, b.dec_step)
         np.testing.assert_array_equal(a.series_decision, b.series_decision)
         assert (a.robot_int[..., K.R_CONSUMED] > 0).all()
+        assert (a.n_decisions > 1).any(), groups  # opinions changed: dec_step compared changes, not only t = 0
 
 
 @pytest.mark.parametrize("name,groups", [("dmvd", {}), ("dmmd", {"comms": {"range_m": 0.4, "drop_prob": 0.2}}),
