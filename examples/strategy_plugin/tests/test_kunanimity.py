@@ -111,10 +111,12 @@ def test_runs_are_identical_across_kernels_and_k_matters():
 
 @pytest.mark.parametrize("k,groups", [(2, {}), (3, {"comms": {"range_m": 0.4, "drop_prob": 0.2}})])
 def test_runs_match_the_plain_python_reference(k, groups):
-    sc = Scenario.from_config(_cfg(12_000 * 0.008, robot={"n": 6}, **groups))
+    # 6,000 steps: the same decisions as over 12,000 (k=2: opinions change; k=3 with drops: none do)
+    sc = Scenario.from_config(_cfg(6_000 * 0.008, robot={"n": 6}, **groups))
     ref = ReferenceRun(sc, _ctrl(k), 5).run(sc.n_steps)
     res = simulate(sc, _ctrl(k), [5], msg_capacity=100_000)
     assert compare_with_kernel(ref, res) == []
+    assert k == 3 or (res.n_decisions > 1).any()  # k=2 changed an opinion inside the window
     res_events = simulate(sc, _ctrl(k), [5])
     np.testing.assert_array_equal(res.dec_step, res_events.dec_step)
 
