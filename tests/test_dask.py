@@ -135,9 +135,10 @@ def _parts(root, table="runs"):
 # --- a real scheduler, two workers, one killed -----------------------------------------------------
 
 def test_evaluate_on_dask_survives_a_killed_worker_and_equals_local(tmp_path, cluster):
+    from abm import cli
+
     local_root, dask_root = tmp_path / "local", tmp_path / "dask"
-    local = _abm("evaluate", *SMALL, f"store.root={local_root}", "executor=local", cwd=tmp_path)
-    assert local.returncode == 0, local.stderr
+    cli.main(["abm", "evaluate", *SMALL, f"store.root={local_root}", "executor=local"])  # the reference, here
     expected = _tables(local_root)
     assert expected["runs"].height == 12
 
