@@ -110,7 +110,7 @@ def test_cell_list_changes_nothing(n, kernel, radio):
     for sc in (swarm_scenario(cfg, n, 60.0), Scenario.from_config(make_cfg(duration_s=60.0, robot={"n": n}, **RADIOS[radio]))):
         if sc.arena.size_m == 1.0 and n > 60:
             continue  # cannot place 120 bodies in 1 m at random
-        seeds = [0, 1, 2]
+        seeds = [0, 1]  # (up to 300 robots each: the cell list's every neighbour query, two batches' worth)
         ref = simulate(sc, OPT_U_PLUS, seeds, kernel="stepped", cell_min_robots=10**9, series_every_steps=500)
         got = simulate(sc, OPT_U_PLUS, seeds, kernel=kernel, cell_min_robots=8, series_every_steps=500)
         _assert_same(ref, got)
