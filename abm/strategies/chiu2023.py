@@ -11,11 +11,10 @@ PSO (`abm optimize`, SPEC 8) searches (tau, s, d_mm, h): h is searched in the pa
 particle 0 has h = 0, the paper's empirical p = (282, 564, 50, 0).
 """
 
-from numba import njit
-
 from abm.kernels.controller import SIDE_NONE, credible_change
-from abm.kernels.layout import CHECK, R_CONSUMED, RW
+from abm.kernels.layout import CHECK, RW
 from abm.strategies.base import Param, Strategy
+from abm.strategies import interface as I
 from abm.strategies.interface import Hooks, hook, no_init, no_observe, no_receive, no_timer
 from abm.strategies.reference import RuleReference
 
@@ -37,24 +36,11 @@ def message(i, t, colour, feedback, key, si, sf, pi, pf, decision):
     return colour
 
 
-@njit(cache=True, _nrt=False)
-def consume_inbox(i, alpha, beta, inbox_white, inbox_n, ri, pulled_a, pulled_b):
-    """The messages delivered since robot i's last PULL into its Beta posterior (counted as consumed); the
-    posterior noted as the one its belief is read from."""
-    alpha[i] += inbox_white[i]
-    beta[i] += inbox_n[i] - inbox_white[i]
-    ri[i, R_CONSUMED] += inbox_n[i]
-    inbox_white[i] = 0
-    inbox_n[i] = 0
-    pulled_a[i] = alpha[i]
-    pulled_b[i] = beta[i]
-
-
 @hook("pull")
 def pull(i, t, key, si, sf, pi, pf, alpha, beta, inbox_white, inbox_n, ri, pulled_a, pulled_b, side, decision,
          obs_start, theta, p_c):
     """PULL: consume the inbox into the Beta posterior, then CHECK if a change is credible."""
-    consume_inbox(i, alpha, beta, inbox_white, inbox_n, ri, pulled_a, pulled_b)
+    I.consume_inbox(i, alpha, beta, inbox_white, inbox_n, ri, pulled_a, pulled_b)
     side[i] = credible_change(alpha[i], beta[i], theta, p_c, decision[i])
     if side[i] != SIDE_NONE:
         return CHECK

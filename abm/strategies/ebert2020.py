@@ -17,14 +17,14 @@ from abm.kernels.controller import SIDE_NONE, credible_change
 from abm.kernels.layout import CHECK, RW
 from abm.strategies import chiu2023
 from abm.strategies.base import Param, Strategy
-from abm.strategies.interface import Hooks, hook, no_init, no_observe, no_receive, no_timer
+from abm.strategies.interface import Hooks, consume_inbox, hook, no_init, no_observe, no_receive, no_timer
 
 
 @hook("pull")
 def pull(i, t, key, si, sf, pi, pf, alpha, beta, inbox_white, inbox_n, ri, pulled_a, pulled_b, side, decision,
          obs_start, theta, p_c):
     """PULL: chiu2023's, but a decided robot only consumes (its decision is final) and goes on walking."""
-    chiu2023.consume_inbox(i, alpha, beta, inbox_white, inbox_n, ri, pulled_a, pulled_b)
+    consume_inbox(i, alpha, beta, inbox_white, inbox_n, ri, pulled_a, pulled_b)
     if decision[i] != -1:
         side[i] = SIDE_NONE
     else:

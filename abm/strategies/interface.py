@@ -56,7 +56,7 @@ from numba.core.types.function_type import WrapperAddressProtocol
 from numba.experimental.function_type import _get_wrapper_address
 
 from abm.kernels import rng
-from abm.kernels.layout import R_FIRST, R_FIRST_STEP, R_LAST_STEP, R_N_DEC
+from abm.kernels.layout import R_CONSUMED, R_FIRST, R_FIRST_STEP, R_LAST_STEP, R_N_DEC
 
 # numba calls its first-class function types experimental; abm's use of them is tested (tests/test_strategy_plugins.py)
 warnings.filterwarnings("ignore", category=NumbaExperimentalFeatureWarning)
@@ -169,6 +169,19 @@ def exp_steps(key, draw, mean_steps):
     """An exponential duration of mean `mean_steps`, in whole steps (at least 1), from counter `draw`."""
     u = rng.uniform01_open0(rng.mix(key, uint64(draw)))
     return max(1, int(round(-mean_steps * math.log(u))))
+
+
+@njit(cache=True, _nrt=False)
+def consume_inbox(i, alpha, beta, inbox_white, inbox_n, ri, pulled_a, pulled_b):
+    """(Bayes rules) The messages delivered since robot i's last PULL into its Beta posterior (counted as consumed); the
+    posterior noted as the one its belief is read from."""
+    alpha[i] += inbox_white[i]
+    beta[i] += inbox_n[i] - inbox_white[i]
+    ri[i, R_CONSUMED] += inbox_n[i]
+    inbox_white[i] = 0
+    inbox_n[i] = 0
+    pulled_a[i] = alpha[i]
+    pulled_b[i] = beta[i]
 
 
 @hook("init")
