@@ -171,13 +171,15 @@ def test_a_bad_part_of_any_run_table_takes_its_batch_out(clean, tmp_path):
     assert store_admin.verify(root) == []
 
 
-def test_a_lost_compacted_part_leaves_no_run_without_its_rows(clean, tmp_path):
-    """Class 2 for parts of many runs: a compacted robots part truncated. Verify reports the runs that
-    lack rows; repair rewrites the parts holding them without them; a resume stores them whole again."""
+@pytest.mark.parametrize("table", ["robots", "series"])
+def test_a_lost_compacted_part_leaves_no_run_without_its_rows(clean, tmp_path, table):
+    """Class 2 for parts of many runs: a compacted robots (or series: runs.series_rows, schema 5) part truncated.
+    Verify reports the runs that lack rows; repair rewrites the parts holding them without them; a resume
+    stores them whole again."""
     root = tmp_path / "store"
     _clone(clean, root, [])
     assert _abm("store", "compact", f"store.root={root}", "campaign=a", "grace_s=0", cwd=tmp_path).returncode == 0
-    (rob,) = _parts(root, "robots", "a")
+    (rob,) = _parts(root, table, "a")
     rob.write_bytes(rob.read_bytes()[:-30])
     kinds = sorted(p.kind for p in store_admin.verify(root))
     assert kinds == ["incomplete_runs", "unreadable"], kinds

@@ -17,6 +17,7 @@ when a particle is evaluated; particle 0 starts at each parameter's `default`.""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import re
 from dataclasses import dataclass, field
@@ -53,6 +54,7 @@ class Param:
                 float(self.hi if self.pso_hi is None else self.pso_hi))
 
 
+@functools.cache
 def controller_fields() -> frozenset[str]:
     from abm.config import ControllerConfig
 
