@@ -157,13 +157,13 @@ class ReferenceRun:
         nk = rng.py_stream_key(self.key, rng.PURPOSE_NOISE, r.index)
         out = []
         rng_mm, noise = self.sc.robot.sensor_range_mm, self.sc.robot.sensor_noise_mm
+        size_m, radius_m, cast = self.sc.arena.size_m, self.sc.robot.radius_m, ray_distance_m.py_func
         for k, (px, py, ch, sh) in enumerate(self.sensors):
             ox = r.x + px * c - py * s
             oy = r.y + px * s + py * c
             ux = c * ch - s * sh
             uy = s * ch + c * sh
-            t = ray_distance_m.py_func(ox, oy, ux, uy, self.sc.arena.size_m, xs, ys, len(xs), r.index,
-                                           self.sc.robot.radius_m)
+            t = cast(ox, oy, ux, uy, size_m, xs, ys, len(xs), r.index, radius_m)
             exact = min(t * 1000.0, rng_mm)
             if noise == 0.0:
                 out.append(exact)
