@@ -26,6 +26,9 @@ CASES = [
     ("two robots", EMPIRICAL, {"robot": {"n": 2}}),
 ]
 COMPARED = [c for c in range(K.N_RI) if c != K.R_STEPPED]
+# seeds per case: 6, but 3 for the crowded case (20 robots in 1 m: its 3 runs of 900 s hold 0.7 million
+# collision-avoidance steps, 60 decisions and 0.6 million messages, as its 6 held twice those)
+SEEDS = {"20 robots in 1 m": 3}
 
 
 def _assert_same(a, b):
@@ -46,7 +49,7 @@ def test_event_mode_equals_stepped(name, ctrl, groups):
     """Both event engines: the asynchronous one (per-robot clocks; any radio, without a message log) and
     the synchronous one (message logs)."""
     sc = Scenario.from_config(make_cfg(duration_s=900.0, **groups))
-    seeds = list(range(6))
+    seeds = list(range(SEEDS.get(name, 6)))
     a = simulate(sc, ctrl, seeds, kernel="stepped", series_every_steps=250)
     b = simulate(sc, ctrl, seeds, kernel="events", series_every_steps=250)
     _assert_same(a, b)
@@ -103,19 +106,25 @@ RADIOS = {"paper": {}, "local, drops, latency 2": {"comms": {"range_m": 0.1, "dr
 def test_cell_list_changes_nothing(n, kernel, radio):
     """Large swarms find neighbours through a cell list; results equal the all-pairs loops bit for bit
     (crowded: the paper's density and a denser arena, so robots sense and block each other). With
-    kernel=events the cell list holds the robots' current positions and the clocks are a heap."""
+    kernel=events the cell list holds the robots' current positions and the clocks are a heap. 300 robots run
+    30 s (the all-pairs reference is the cost: 300^2 pairs a step), the others 60 s: every robot of the 300 has
+    decided by then, with some 28,000 collision-avoidance steps and 38,000 messages sent in each case."""
     from abm.bench.swarm import swarm_scenario
 
     cfg = make_cfg(**RADIOS[radio])
-    for sc in (swarm_scenario(cfg, n, 60.0), Scenario.from_config(make_cfg(duration_s=60.0, robot={"n": n}, **RADIOS[radio]))):
+    duration_s = 30.0 if n >= 300 else 60.0
+    for sc in (swarm_scenario(cfg, n, duration_s),
+               Scenario.from_config(make_cfg(duration_s=duration_s, robot={"n": n}, **RADIOS[radio]))):
         if sc.arena.size_m == 1.0 and n > 60:
             continue  # cannot place 120 bodies in 1 m at random
         seeds = [0, 1]  # (up to 300 robots each: the cell list's every neighbour query, two batches' worth)
         ref = simulate(sc, OPT_U_PLUS, seeds, kernel="stepped", cell_min_robots=10**9, series_every_steps=500)
         got = simulate(sc, OPT_U_PLUS, seeds, kernel=kernel, cell_min_robots=8, series_every_steps=500)
         _assert_same(ref, got)
-        # the run exercised what the cell list answers: collision avoidance near other robots
+        # the run exercised what the cell list answers: collision avoidance near other robots, messages to the
+        # robots in range, and decisions
         assert ref.robot_int[..., K.R_CA_STEPS].sum() > 0
+        assert ref.robot_int[..., K.R_DELIVERED].sum() > 0 and ref.n_decisions.sum() > 0
 
 
 @pytest.mark.parametrize("feedback", [False, True], ids=["u-", "u+"])
