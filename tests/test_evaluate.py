@@ -98,13 +98,17 @@ def test_plan_rejects_bad_grids(tmp_path, groups, fill_ratios, match):
 
 # --- the command -----------------------------------------------------------------------------------
 
-def test_cli_small_grid_then_rerun_skips_everything(tmp_path, capsys):
+def test_cli_small_grid_then_rerun_skips_everything(tmp_path, capsys, monkeypatch):
+    """`abm evaluate` and its rerun in this process: what they print and write (the console script's own exit
+    path: the real processes of test_resume_after_sigkill_loses_nothing_and_duplicates_nothing)."""
     root, out = tmp_path / "store", tmp_path / "out"
     args = ["evaluate", "n_seeds=3", "sim.duration_s=30", "grid.fill_ratios=[0.52]", f"store.root={root}",
             f"out_dir={out}", "campaign=small", "n_boot=200"]
-    first = abm(*args, cwd=tmp_path)
-    assert "12 to run" in first.stdout
-    assert "12/12" in first.stderr and "run/s" in first.stderr  # the progress bar
+    monkeypatch.chdir(tmp_path)
+    code, stdout, stderr = abm_here(capsys, *args)
+    assert code == 0, stderr
+    assert "12 to run" in stdout
+    assert "12/12" in stderr and "run/s" in stderr  # the progress bar
     runs = store.scan(root, "runs", "small").collect()
     assert runs.height == 12 and runs["run_id"].n_unique() == 12
     assert sorted(runs["group"].unique()) == sorted(GROUPS)
@@ -118,13 +122,11 @@ def test_cli_small_grid_then_rerun_skips_everything(tmp_path, capsys):
         "figure4_fitness.png", "figure5_belief.png", "figure6_histograms.png", "summary.md", "summary.parquet"]
     summary = pl.read_parquet(folder / "summary.parquet")
     assert summary.height == 4 and summary["n_runs"].to_list() == [3, 3, 3, 3]
-    assert "| u+/optimized_u_plus | 0.52 | 3 |" in first.stdout
+    assert "| u+/optimized_u_plus | 0.52 | 3 |" in stdout
     assert (folder / "summary.md").read_text().count("| u-/") == 2
     n_parts = {t: len(parts(root, t)) for t in ("runs", "robots", "decisions", "series")}
-    from abm import cli
-
-    cli.main(["abm", *args])  # the rerun in this process: what it prints and writes, not how the process ends
-    assert "12 already stored, 0 to run" in capsys.readouterr().out
+    code, stdout, _ = abm_here(capsys, *args)
+    assert code == 0 and "12 already stored, 0 to run" in stdout
     assert {t: len(parts(root, t)) for t in n_parts} == n_parts
     assert pl.read_parquet(folder / "summary.parquet").equals(summary)  # reproducible bootstrap
 

@@ -297,7 +297,9 @@ def _abm(*args, cwd):
     return subprocess.run([ABM, "replay", *args], capture_output=True, text=True, cwd=cwd, timeout=300)
 
 
-def test_cli_replay_prints_path_and_checks_store(tmp_path):
+def test_cli_replay_prints_path_and_checks_store(tmp_path, capsys, monkeypatch):
+    """Real `abm replay` processes (its console script, exit statuses 0 and 1); the stored run's check between
+    them in this process."""
     rrd, root = tmp_path / "rrd", tmp_path / "store"
     common = ["seed=3", "sim.duration_s=30", f"record.rrd_dir={rrd}", f"store.root={root}"]
     p = _abm(*common, cwd=tmp_path)
@@ -309,10 +311,11 @@ def test_cli_replay_prints_path_and_checks_store(tmp_path):
     cfg = _cfg(tmp_path, seed=3, duration_s=30.0)
     tables = api.run_batch(cfg, [3])
     store.write_tables(root, "c1", tables)
-    p = _abm(*common, cwd=tmp_path)
-    assert p.returncode == 0, p.stderr
-    assert "equals the stored fitness" in p.stdout and "campaign c1" in p.stdout
-    assert Path(p.stdout.strip().splitlines()[-1]).is_file()
+    monkeypatch.chdir(tmp_path)
+    code, out, err = abm_here(capsys, "replay", *common)
+    assert code == 0, err
+    assert "equals the stored fitness" in out and "campaign c1" in out
+    assert Path(out.strip().splitlines()[-1]).is_file()
     # a stored fitness that differs: error, exit 1
     bad = {"runs": tables["runs"].with_columns(pl.col("fitness") + 1.0)}
     store.write_tables(root, "c2", bad)

@@ -57,14 +57,15 @@ def _assert_same(a: dict, b: dict) -> None:
         assert a[t].equals(b[t]), t
 
 
-def test_info_counts_what_readers_see(many_parts):
+def test_info_counts_what_readers_see(many_parts, capsys, monkeypatch):
     df = store_admin.info(many_parts)
     runs = df.filter(pl.col("table") == "runs").row(0, named=True)
     assert (runs["rows"], runs["runs"], runs["parts"], runs["ignored_parts"]) == (N_RUNS, N_RUNS, N_RUNS, 0)
     assert runs["schema_versions"] == str(schemas.SCHEMA_VERSION) and runs["bytes"] == sum(
         f.stat().st_size for f in (many_parts / "runs" / "campaign=c").glob("*.parquet"))
-    p = _abm("store", "info", f"store.root={many_parts}", cwd=many_parts.parent)
-    assert p.returncode == 0 and "runs" in p.stdout and f"{N_RUNS}" in p.stdout
+    monkeypatch.chdir(many_parts.parent)  # `abm store info` in this process
+    code, out, err = abm_here(capsys, "store", "info", f"store.root={many_parts}")
+    assert code == 0 and "runs" in out and f"{N_RUNS}" in out, err
 
 
 def test_verify_and_repair_find_and_quarantine_bad_parts(tmp_path):
@@ -120,24 +121,26 @@ def test_uncommitted_batches_are_invisible_and_repaired(tmp_path):
     assert store_admin.verify(root) == []
 
 
-def test_compact_rewrites_parts_and_keeps_every_run_once(many_parts, tmp_path):
+def test_compact_rewrites_parts_and_keeps_every_run_once(many_parts, tmp_path, capsys, monkeypatch):
+    """`abm store compact` in this process (the real processes: the kill -9 and readers tests below)."""
     root = tmp_path / "store"
     shutil.copytree(many_parts, root)
     shutil.copy(next((root / "runs" / "campaign=c").glob("*.parquet")),
                 root / "runs" / "campaign=c" / "part-dup.parquet")  # one run stored twice (a v1-style copy)
     before = _snapshot(root)
     assert store.scan(root, "runs", "c").collect().height == N_RUNS + 1
-    p = _abm("store", "compact", f"store.root={root}", "campaign=c", "grace_s=0", cwd=tmp_path)
-    assert p.returncode == 0, p.stderr
-    assert "parts    301 -> 1" in p.stdout
+    monkeypatch.chdir(tmp_path)
+    code, out, err = abm_here(capsys, "store", "compact", f"store.root={root}", "campaign=c", "grace_s=0")
+    assert code == 0, err
+    assert "parts    301 -> 1" in out
     for t in ("runs", "robots", "decisions"):
         assert len(list((root / t / "campaign=c").glob("*.parquet"))) == 1, t
     after = _snapshot(root)
     assert after["runs"].height == N_RUNS and after["runs"]["run_id"].n_unique() == N_RUNS
     _assert_same({t: before[t].unique(maintain_order=True) for t in before}, after)
     assert store_admin.verify(root) == []
-    again = _abm("store", "compact", f"store.root={root}", "campaign=c", cwd=tmp_path)
-    assert again.returncode == 0 and "nothing to do" in again.stdout
+    code, out, _ = abm_here(capsys, "store", "compact", f"store.root={root}", "campaign=c")
+    assert code == 0 and "nothing to do" in out
 
 
 def test_compact_survives_kill_9_at_any_moment(many_parts, tmp_path):

@@ -185,7 +185,7 @@ def test_a_lost_compacted_part_leaves_no_run_without_its_rows(clean, tmp_path, t
     _assert_whole_after_repair_and_resume(clean, root, ["a"])
 
 
-def test_old_parts_without_checksum_or_marker_read_verify_and_resume(clean, tmp_path):
+def test_old_parts_without_checksum_or_marker_read_verify_and_resume(clean, tmp_path, capsys, monkeypatch):
     """Parts written before checksums (and a store without the marker) stay a store: verify is clean
     and says "no checksum", a resume appends to it."""
     root = tmp_path / "store"
@@ -197,8 +197,9 @@ def test_old_parts_without_checksum_or_marker_read_verify_and_resume(clean, tmp_
         pq.write_table(tab.replace_schema_metadata(meta), f)
     v = _abm("store", "verify", f"store.root={root}", cwd=tmp_path)
     assert v.returncode == 0 and "no checksum: 12 part(s)" in v.stdout, v.stdout
-    p = _abm("run", f"store.root={root}", "campaign=a", "seed=6", *RUN, cwd=tmp_path)
-    assert p.returncode == 0, p.stderr
+    monkeypatch.chdir(tmp_path)  # the resume in this process: what it stores
+    code, _, err = abm_here(capsys, "run", f"store.root={root}", "campaign=a", "seed=6", *RUN)
+    assert code == 0, err
     assert store.scan(root, "runs", "a").collect().height == 12
     assert json.loads((root / store.MARKER).read_text())["schema_version"] == schemas.SCHEMA_VERSION
 
