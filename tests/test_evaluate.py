@@ -22,6 +22,7 @@ from abm import store
 from abm.commands import evaluate as ev
 from abm.config import ControllerConfig, SimConfig, StoreConfig
 from abm.errors import ConfigError
+from abm.executors import ExecutorConfig
 from conftest import abm_here
 
 ABM = [sys.executable, "-c", "from abm.cli import main; main()"]
@@ -160,7 +161,8 @@ def test_resume_after_sigkill_loses_nothing_and_duplicates_nothing(tmp_path):
     runs = store.scan(root, "runs", "k").collect()
     assert runs.height == n_runs and runs["run_id"].n_unique() == n_runs
     # the interrupted campaign equals an uninterrupted one, run by run
-    ref = tiny(tmp_path, n_seeds=16, campaign="ref", sim=SimConfig(duration_s=600.0, batch_size=64))
+    ref = tiny(tmp_path, n_seeds=16, campaign="ref", sim=SimConfig(duration_s=600.0, batch_size=64),
+               executor=ExecutorConfig(kind="inline"))  # (in this process, as `abm evaluate`'s default threads)
     ref.grid.fill_ratios = [0.48]
     ev.evaluate(ref)
     a = runs.select("run_id", "group", "fitness", "n_flips").sort("run_id")

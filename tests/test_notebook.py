@@ -11,6 +11,7 @@ from nbclient.exceptions import CellExecutionError
 
 from abm.commands import evaluate as ev
 from abm.config import SimConfig, StoreConfig
+from abm.executors import ExecutorConfig
 from test_analysis import build_store
 
 NOTEBOOK = Path(__file__).resolve().parent.parent / "notebooks" / "paper_figures.ipynb"
@@ -34,7 +35,8 @@ def test_notebook_shows_the_table_and_three_figures(tmp_path, monkeypatch):
     """Against a small simulated campaign (4 groups x 2 fill ratios x 3 seeds of 60 s, with series)."""
     store = tmp_path / "store"
     cfg = ev.EvaluateConfig(n_seeds=3, campaign="nb", report=False, progress=False,
-                            store=StoreConfig(root=str(store)), sim=SimConfig(duration_s=60.0))
+                            store=StoreConfig(root=str(store)), sim=SimConfig(duration_s=60.0),
+                            executor=ExecutorConfig(kind="inline"))  # (no process pool to start: the notebook's test)
     cfg.grid.fill_ratios = [0.48, 0.52]
     ev.evaluate(cfg)
     nb = _execute(store, "nb", monkeypatch)
