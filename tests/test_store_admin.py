@@ -38,12 +38,15 @@ def _split_by_run(tables: dict[str, pl.DataFrame]) -> list[dict[str, pl.DataFram
 
 @pytest.fixture(scope="module")
 def many_parts(tmp_path_factory) -> Path:
-    """A campaign of N_RUNS short runs, each written by its own batch (N_RUNS parts per table)."""
+    """A campaign of N_RUNS short runs, each written by its own batch (N_RUNS parts per table). Set-up only: its
+    writes skip fsync (1,800 of them, seconds of waiting on the disk; the tests read it or work on a copy)."""
     root = tmp_path_factory.mktemp("many") / "store"
     cfg = make_cfg(duration_s=5.0)
     tables = api.run_batch(cfg, list(range(N_RUNS)))
-    for one in _split_by_run(tables):
-        store.write_tables(root, "c", one)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(os, "fsync", lambda fd: None)
+        for one in _split_by_run(tables):
+            store.write_tables(root, "c", one)
     return root
 
 
