@@ -135,10 +135,12 @@ def _parts(root, table="runs"):
 # --- a real scheduler, two workers, one killed -----------------------------------------------------
 
 def test_evaluate_on_dask_survives_a_killed_worker_and_equals_local(tmp_path, cluster):
+    """The reference campaign runs in this process (executor=inline: the local pool writes the same store,
+    test_evaluate_inline_and_local_pool_write_the_same_store)."""
     from abm import cli
 
     local_root, dask_root = tmp_path / "local", tmp_path / "dask"
-    cli.main(["abm", "evaluate", *SMALL, f"store.root={local_root}", "executor=local"])  # the reference, here
+    cli.main(["abm", "evaluate", *SMALL, f"store.root={local_root}", "executor=inline"])  # the reference, here
     expected = _tables(local_root)
     assert expected["runs"].height == 12
 

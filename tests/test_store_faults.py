@@ -6,6 +6,7 @@ names stay below their folders."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import resource
@@ -42,10 +43,12 @@ _one_line = one_line  # (conftest)
 
 @pytest.fixture(scope="module")
 def clean(tmp_path_factory) -> Path:
-    """Campaign `a`: 6 runs in 3 batches, each with runs, robots, decisions and series parts."""
+    """Campaign `a`: 6 runs in 3 batches, each with runs, robots, decisions and series parts (written in this
+    process)."""
     root = tmp_path_factory.mktemp("clean") / "store"
-    p = _abm("run", f"store.root={root}", "campaign=a", *RUN, cwd=root.parent)
-    assert p.returncode == 0, p.stderr
+    with contextlib.chdir(root.parent):
+        code, _, err = abm_here(None, "run", f"store.root={root}", "campaign=a", *RUN)
+    assert code == 0, err
     assert len(store.part_files(root, "runs", "a")) == 3 and len(store.part_files(root, "series", "a")) == 3
     return root
 
