@@ -6,6 +6,7 @@ names stay below their folders."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import resource
@@ -42,10 +43,12 @@ _one_line = one_line  # (conftest)
 
 @pytest.fixture(scope="module")
 def clean(tmp_path_factory) -> Path:
-    """Campaign `a`: 6 runs in 3 batches, each with runs, robots, decisions and series parts."""
+    """Campaign `a`: 6 runs in 3 batches, each with runs, robots, decisions and series parts (written in this
+    process)."""
     root = tmp_path_factory.mktemp("clean") / "store"
-    p = _abm("run", f"store.root={root}", "campaign=a", *RUN, cwd=root.parent)
-    assert p.returncode == 0, p.stderr
+    with contextlib.chdir(root.parent):
+        code, _, err = abm_here(None, "run", f"store.root={root}", "campaign=a", *RUN)
+    assert code == 0, err
     assert len(store.part_files(root, "runs", "a")) == 3 and len(store.part_files(root, "series", "a")) == 3
     return root
 
@@ -185,7 +188,7 @@ def test_a_lost_compacted_part_leaves_no_run_without_its_rows(clean, tmp_path, t
     _assert_whole_after_repair_and_resume(clean, root, ["a"])
 
 
-def test_old_parts_without_checksum_or_marker_read_verify_and_resume(clean, tmp_path):
+def test_old_parts_without_checksum_or_marker_read_verify_and_resume(clean, tmp_path, capsys, monkeypatch):
     """Parts written before checksums (and a store without the marker) stay a store: verify is clean
     and says "no checksum", a resume appends to it."""
     root = tmp_path / "store"
@@ -197,8 +200,9 @@ def test_old_parts_without_checksum_or_marker_read_verify_and_resume(clean, tmp_
         pq.write_table(tab.replace_schema_metadata(meta), f)
     v = _abm("store", "verify", f"store.root={root}", cwd=tmp_path)
     assert v.returncode == 0 and "no checksum: 12 part(s)" in v.stdout, v.stdout
-    p = _abm("run", f"store.root={root}", "campaign=a", "seed=6", *RUN, cwd=tmp_path)
-    assert p.returncode == 0, p.stderr
+    monkeypatch.chdir(tmp_path)  # the resume in this process: what it stores
+    code, _, err = abm_here(capsys, "run", f"store.root={root}", "campaign=a", "seed=6", *RUN)
+    assert code == 0, err
     assert store.scan(root, "runs", "a").collect().height == 12
     assert json.loads((root / store.MARKER).read_text())["schema_version"] == schemas.SCHEMA_VERSION
 
