@@ -146,39 +146,83 @@ def test_compact_rewrites_parts_and_keeps_every_run_once(many_parts, tmp_path, c
     assert code == 0 and "nothing to do" in out
 
 
-def test_compact_survives_kill_9_at_any_moment(many_parts, tmp_path):
-    """Kill `abm store compact` at times spread over a whole compaction: after each kill the store is
-    readable and holds every run exactly once; a later compaction finishes."""
+# A real `abm store compact` (the console script's path) that SIGKILLs itself at one chosen moment:
+# "commit TABLE I" just before the I-th compacted part of TABLE is renamed in (its temporary written, the parts
+# before it committed); "grace" in the grace period (every table switched, nothing deleted); "delete I" just
+# before the I-th obsolete part is deleted.
+_KILLED_AT = """
+import os, signal, sys, time
+from abm import store
+from abm.cli import console
+from abm.store import admin
+moment, at = sys.argv[1], sys.argv[2]
+n_unlinks = [0]
+def die():
+    os.kill(os.getpid(), signal.SIGKILL)
+commit, unlink = store._commit, store._unlink
+def _commit(pairs):
+    path = pairs[-1][1]
+    if moment == "commit" and path.parent.parent.name == at.split()[0] and path.name.endswith(
+            "-%04d.parquet" % int(at.split()[1])):
+        die()
+    commit(pairs)
+def _unlink(path):
+    if moment == "delete" and not path.name.startswith("."):
+        n_unlinks[0] += 1
+        if n_unlinks[0] == int(at):
+            die()
+    unlink(path)
+class _Time:
+    def __getattr__(self, name):
+        return getattr(time, name)
+    def sleep(self, s):
+        if moment == "grace":
+            die()
+        time.sleep(s)
+store._commit, store._unlink, admin.time = _commit, _unlink, _Time()
+sys.argv = ["abm", *sys.argv[3:]]
+console()
+"""
+
+
+@pytest.fixture(scope="module")
+def few_parts(tmp_path_factory) -> Path:
+    """40 runs, one batch (one part per table) each, written without fsync (set-up only)."""
+    root = tmp_path_factory.mktemp("few") / "store"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(os, "fsync", lambda fd: None)
+        for one in _split_by_run(api.run_batch(make_cfg(duration_s=5.0), list(range(40)))):
+            store.write_tables(root, "c", one)
+    return root
+
+
+def test_compact_survives_kill_9_in_every_phase(few_parts, tmp_path):
+    """Kill -9 `abm store compact` once in each phase of a compaction, one after the other on the same store
+    (8 robots parts, 4 decisions parts, 2 runs parts of 20 rows each; tables in that order): half-way through
+    the robots parts (an unfinished compaction), between two tables (robots switched, decisions not), half-way
+    through the runs parts, in the grace period (every table switched, nothing deleted), half-way through the
+    deletion of the obsolete parts, before the first compacted part is renamed in (its temporary on disk).
+    The process kills itself at that point (module's `_KILLED_AT`), so the phase is hit by construction, and
+    what each phase leaves is asserted. After each kill the store holds every run exactly once; a later
+    compaction finishes and clears the killed ones' temporaries and leftovers."""
     root = tmp_path / "store"
-    shutil.copytree(many_parts, root)
+    shutil.copytree(few_parts, root)
     expected = _snapshot(root)
-    probe = tmp_path / "probe"
-    shutil.copytree(many_parts, probe)
-    args = ["store", "compact", "campaign=c", "target_rows=40", "grace_s=0.3"]
-    t0 = time.perf_counter()
-    assert _abm(*args, f"store.root={probe}", cwd=tmp_path).returncode == 0
-    whole = time.perf_counter() - t0
-    t0 = time.perf_counter()  # the same command once more: start-up and listing alone
-    assert "nothing to do" in _abm(*args, f"store.root={probe}", cwd=tmp_path).stdout
-    startup = min(time.perf_counter() - t0, 0.7 * whole)
-    seen_leftovers = 0
+    args = ["store", "compact", "campaign=c", "target_rows=20", "grace_s=0.3", f"store.root={root}"]
     env = dict(os.environ, NUMBA_NUM_THREADS="2")
-    # kills spread over the compaction proper (10 % .. 95 % past the start-up), six at least, and more (up to
-    # eighteen) until one has landed inside a compaction: on a loaded machine (tests in parallel) the start-up
-    # measured once may be off, and the kills' times shift from round to round
-    for k in range(18):
-        if k >= 6 and seen_leftovers:
-            break
-        proc = subprocess.Popen([ABM, *args, f"store.root={root}"], cwd=tmp_path, env=env,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(startup * (1.0 + 0.25 * (k // 6)) + (whole - startup) * (0.1 + 0.17 * (k % 6)))
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
+    phases = [("commit", "robots 4", {"unfinished_compaction"}), ("commit", "decisions 0", {"superseded"}),
+              ("commit", "runs 1", {"superseded", "unfinished_compaction"}), ("grace", "-", {"superseded"}),
+              ("delete", "60", {"superseded"}), ("commit", "robots 0", {"temporary"})]
+    for moment, at, left in phases:
+        p = subprocess.run([sys.executable, "-c", _KILLED_AT, moment, at, *args], cwd=tmp_path, env=env,
+                           capture_output=True, text=True, timeout=300)
+        assert p.returncode == -signal.SIGKILL, (moment, at, p.stderr)
         _assert_same(expected, _snapshot(root))
-        if not seen_leftovers:  # (verify reads every part: one kill seen inside a compaction is what is asked)
-            seen_leftovers += any(p.kind in ("unfinished_compaction", "superseded") for p in store_admin.verify(root))
-    assert seen_leftovers >= 1  # some kills did land inside a compaction
-    assert _abm(*args, f"store.root={root}", cwd=tmp_path).returncode == 0
+        kinds = {q.kind for q in store_admin.verify(root, full=False)} | (
+            {"temporary"} if list(root.rglob(".part-c*.tmp")) else set())
+        assert left <= kinds, (moment, at, kinds)
+    assert list(root.rglob(".part-c*.tmp"))  # the killed ones' temporaries
+    assert _abm(*args, cwd=tmp_path).returncode == 0
     assert not [p for p in store_admin.verify(root) if p.kind != "stale_tmp"]
     _assert_same(expected, _snapshot(root))
     assert not list(root.rglob(".part-c*.tmp"))  # the last compaction cleared the killed ones' temporaries
