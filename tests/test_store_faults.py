@@ -249,9 +249,12 @@ def test_the_root_is_a_store(clean, tmp_path, capsys, monkeypatch):
     assert len(_parts(other, "robots", "a")) == 3 and not (linked / "_quarantine" / "robots").exists()
 
 
-def test_repair_and_compaction_exclude_each_other(clean, tmp_path):
+def test_repair_and_compaction_exclude_each_other(clean, tmp_path, capsys, monkeypatch):
     """Class 3: `abm store repair` during an `abm store compact` moves nothing of the campaign; the
-    compaction's clean-up deletes its own temporaries only, never a writer's whose batch starts with c."""
+    compaction's clean-up deletes its own temporaries only, never a writer's whose batch starts with c.
+    The compaction is a real process (its lock against another process's repair); the repair and the second
+    compaction run in this process (no start-up to wait for: the repair meets the lock as soon as the first
+    compacted part is seen)."""
     root = tmp_path / "store"
     _clone(clean, root, [])
     want = _snapshot(root, "a")
@@ -259,22 +262,23 @@ def test_repair_and_compaction_exclude_each_other(clean, tmp_path):
     writer_tmp.write_bytes(b"a live writer's temporary")
     env = dict(os.environ, NUMBA_NUM_THREADS="1")
     # grace_s: the compaction holds its lock this long after its parts are written, so the repair started
-    # then meets it even when the tests run in parallel on a loaded machine (a repair process's start-up)
+    # then meets it even when the tests run in parallel on a loaded machine (this process descheduled)
     comp = subprocess.Popen([ABM, "store", "compact", f"store.root={root}", "campaign=a", "target_rows=5",
-                             "grace_s=12"], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             "grace_s=4"], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     t0 = time.time()
     while not list(root.glob("*/campaign=a/part-c*-*.parquet")) and time.time() - t0 < 60:
-        time.sleep(0.05)
-    r = _abm("store", "repair", f"store.root={root}", cwd=tmp_path)
+        time.sleep(0.02)
+    monkeypatch.chdir(tmp_path)
+    code, rout, rerr = abm_here(capsys, "store", "repair", f"store.root={root}")
     out, err = comp.communicate(timeout=120)
     assert comp.returncode == 0, err
-    assert r.returncode == 1 and "busy" in r.stdout and not (root / "_quarantine").exists(), r.stdout
+    assert code == 1 and "busy" in rout and not (root / "_quarantine").exists(), rout + rerr
     assert writer_tmp.is_file()
     got = _snapshot(root, "a")
     assert all(got[t].equals(want[t]) for t in KEYS)
-    again = _abm("store", "compact", f"store.root={root}", "campaign=a", "target_rows=5", cwd=tmp_path)
-    assert again.returncode == 0 and "nothing to do" in again.stdout  # class 9: compacted is compacted
+    code, again, _ = abm_here(capsys, "store", "compact", f"store.root={root}", "campaign=a", "target_rows=5")
+    assert code == 0 and "nothing to do" in again  # class 9: compacted is compacted
     writer_tmp.unlink()
     assert store_admin.verify(root) == []
 
