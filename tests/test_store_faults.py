@@ -1,5 +1,5 @@
-"""Issue 27: the store's own tools never lose data. Real `abm` processes on real files (the one-line
-refusals, exit status 2, in this process): every bad part (zero-byte, truncated, foreign, retyped, newer, a
+"""Issue 27: the store's own tools never lose data. `abm` commands on real files, in this process (`_here`) but
+for what needs a process of its own (a full disk, a compaction's lock against a repair, Ctrl-C): every bad part (zero-byte, truncated, foreign, retyped, newer, a
 flipped byte) ends, after `abm store repair` and a resume, in a store where every run is whole and `verify`
 is clean; a root is a store before a verb touches it; repair and compaction exclude each other; campaign
 names stay below their folders."""
@@ -77,16 +77,13 @@ def _flip_a_data_byte(path: Path) -> None:
     path.write_bytes(bytes(data))
 
 
-def _side_by_side(*commands, cwd) -> list[subprocess.CompletedProcess]:
-    """`abm` commands that only read (or only refuse), started together: their exit status, stdout, stderr."""
-    env = dict(os.environ, NUMBA_NUM_THREADS="1")
-    procs = [subprocess.Popen([ABM, *args], cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True) for args in commands]
-    done = []
-    for p in procs:
-        out, err = p.communicate(timeout=300)
-        done.append(subprocess.CompletedProcess(p.args, p.returncode, out, err))
-    return done
+def _here(*args, cwd) -> subprocess.CompletedProcess:
+    """`abm ARGS` in this process, run from `cwd`: its exit status, stdout and stderr. What a store command finds,
+    moves and prints; the console script's own exit path keeps its real processes (`_abm`: a repair on a full disk,
+    a compaction beside a repair, Ctrl-C; test_store_admin: verify, repair and compact)."""
+    with contextlib.chdir(cwd):
+        code, out, err = abm_here(None, *args)
+    return subprocess.CompletedProcess(["abm", *args], code, out, err)
 
 
 def _run_here(root: Path, campaign: str) -> None:
@@ -97,11 +94,10 @@ def _run_here(root: Path, campaign: str) -> None:
 
 
 def _assert_whole_after_repair_and_resume(clean: Path, root: Path, campaigns) -> None:
-    v, i = _side_by_side(["store", "verify", f"store.root={root}"], ["store", "info", f"store.root={root}"],
-                         cwd=root.parent)
+    v, i = (_here("store", verb, f"store.root={root}", cwd=root.parent) for verb in ("verify", "info"))
     assert v.returncode == 1, v.stdout + v.stderr  # problems found, not a refusal (exit 2)
     assert i.returncode == 0, i.stderr
-    r = _abm("store", "repair", f"store.root={root}", cwd=root.parent)
+    r = _here("store", "repair", f"store.root={root}", cwd=root.parent)
     assert r.returncode == 0, r.stdout + r.stderr
     assert store_admin.verify(root) == []
     for camp in campaigns:  # a resume runs again what repair took out; every run then has all its rows
@@ -143,10 +139,10 @@ def test_a_newer_runs_part_is_left_and_reported_not_a_refusal(clean, tmp_path):
     meta = dict(tab.schema.metadata)
     meta[schemas.META_SCHEMA_VERSION] = str(schemas.SCHEMA_VERSION + 1).encode()
     pq.write_table(tab.replace_schema_metadata(meta), newer)
-    v = _abm("store", "verify", f"store.root={root}", cwd=tmp_path)
+    v = _here("store", "verify", f"store.root={root}", cwd=tmp_path)
     assert v.returncode == 1 and "newer" in v.stdout
-    assert _abm("store", "info", f"store.root={root}", cwd=tmp_path).returncode == 0
-    r = _abm("store", "repair", f"store.root={root}", cwd=tmp_path)
+    assert _here("store", "info", f"store.root={root}", cwd=tmp_path).returncode == 0
+    r = _here("store", "repair", f"store.root={root}", cwd=tmp_path)
     assert r.returncode == 1 and "left  newer" in r.stdout and newer.is_file()  # never moved: a newer abm's
 
 
@@ -162,7 +158,7 @@ def test_a_bad_part_of_any_run_table_takes_its_batch_out(clean, tmp_path):
     _parts(root, "decisions", "d")[2].write_bytes(b"")
     kinds = {(p.campaign, p.kind) for p in store_admin.verify(root)}
     assert {("r", "unreadable"), ("s", "corrupt"), ("d", "unreadable")} <= kinds, kinds
-    r = _abm("store", "repair", f"store.root={root}", cwd=tmp_path)
+    r = _here("store", "repair", f"store.root={root}", cwd=tmp_path)
     assert r.returncode == 0 and "(+3 files of its batch)" in r.stdout, r.stdout
     assert (root / "_quarantine").is_dir() and not ser.exists()
     assert store.scan(root, "runs", "s").collect().height == 4  # the batch of 2 runs un-committed
@@ -180,7 +176,7 @@ def test_a_lost_compacted_part_leaves_no_run_without_its_rows(clean, tmp_path, t
     stores them whole again."""
     root = tmp_path / "store"
     _clone(clean, root, [])
-    assert _abm("store", "compact", f"store.root={root}", "campaign=a", "grace_s=0", cwd=tmp_path).returncode == 0
+    assert _here("store", "compact", f"store.root={root}", "campaign=a", "grace_s=0", cwd=tmp_path).returncode == 0
     (rob,) = _parts(root, table, "a")
     rob.write_bytes(rob.read_bytes()[:-30])
     kinds = sorted(p.kind for p in store_admin.verify(root))
@@ -198,7 +194,7 @@ def test_old_parts_without_checksum_or_marker_read_verify_and_resume(clean, tmp_
         tab = pq.read_table(f)
         meta = {k: v for k, v in tab.schema.metadata.items() if k != schemas.META_CHECKSUM}
         pq.write_table(tab.replace_schema_metadata(meta), f)
-    v = _abm("store", "verify", f"store.root={root}", cwd=tmp_path)
+    v = _here("store", "verify", f"store.root={root}", cwd=tmp_path)
     assert v.returncode == 0 and "no checksum: 12 part(s)" in v.stdout, v.stdout
     monkeypatch.chdir(tmp_path)  # the resume in this process: what it stores
     code, _, err = abm_here(capsys, "run", f"store.root={root}", "campaign=a", "seed=6", *RUN)
@@ -214,7 +210,7 @@ def test_the_root_is_a_store(clean, tmp_path, capsys, monkeypatch):
     shutil.copytree(clean, root)
     seeds = store.scan(root, "runs", "a").collect()["seed"].sort().to_list()
     assert seeds == list(range(6))
-    p = _abm("store", "compact", f"store.root='{root}'", "campaign=a", "grace_s=0", cwd=tmp_path)  # quoted: hydra
+    p = _here("store", "compact", f"store.root='{root}'", "campaign=a", "grace_s=0", cwd=tmp_path)  # quoted: hydra
     assert p.returncode == 0, p.stderr
     assert sorted(pq.read_table(_parts(root, "runs", "a")[0])["seed"].to_pylist()) == list(range(6))
 
@@ -244,7 +240,7 @@ def test_the_root_is_a_store(clean, tmp_path, capsys, monkeypatch):
     (linked / "robots").symlink_to(other / "robots")
     with pytest.raises(store.StoreError, match="link that leads out"):
         store.scan(linked, "robots", "a")
-    r = _abm("store", "repair", f"store.root={linked}", cwd=tmp_path)
+    r = _here("store", "repair", f"store.root={linked}", cwd=tmp_path)
     assert r.returncode == 1 and "left  link_out" in r.stdout
     assert len(_parts(other, "robots", "a")) == 3 and not (linked / "_quarantine" / "robots").exists()
 
@@ -306,7 +302,7 @@ def test_repair_on_a_full_disk_moves_nothing_and_says_so(clean, tmp_path):
     p = _abm("store", "repair", f"store.root={root}", cwd=tmp_path, preexec_fn=full_disk)
     assert p.returncode == 2 and "NOTE.md" in _one_line(p.stderr), p.stderr
     assert bad.is_file() and len(_parts(root, "runs", "a")) == 3
-    assert _abm("store", "repair", f"store.root={root}", cwd=tmp_path).returncode == 0
+    assert _here("store", "repair", f"store.root={root}", cwd=tmp_path).returncode == 0
     assert store_admin.verify(root) == [] and store.scan(root, "runs", "a").collect().height == 4
 
 
