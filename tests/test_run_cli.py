@@ -37,11 +37,14 @@ def test_run_writes_tables_and_prints_summary(tmp_path):
     assert ((joined["f"] - joined["fitness"]).abs() < 1e-9).all()
 
 
-def test_multirun_sweep_lands_in_one_store(tmp_path):
+def test_multirun_sweep_lands_in_one_store(tmp_path, capsys, monkeypatch):
+    """Hydra's basic launcher (its jobs one after the other) in this process; the joblib launcher's real process
+    with jobs in parallel: test_launchers."""
     root = tmp_path / "store"
-    p = _abm("run", "-m", "controller=empirical,optimized_u_minus", "arena.fill_ratio=0.48,0.52",
-             f"store.root={root}", "n_seeds=2", "sim.duration_s=60", "progress=false", cwd=tmp_path)
-    assert p.returncode == 0, p.stderr
+    monkeypatch.chdir(tmp_path)
+    code, _, err = abm_here(capsys, "run", "-m", "controller=empirical,optimized_u_minus", "arena.fill_ratio=0.48,0.52",
+                            f"store.root={root}", "n_seeds=2", "sim.duration_s=60", "progress=false")
+    assert code == 0, err
     runs = pl.scan_parquet(str(root / "runs"), hive_partitioning=True).collect()
     assert runs.height == 8
     cells = runs.group_by("group", "fill_ratio").len().sort("group", "fill_ratio")
@@ -117,16 +120,16 @@ def test_run_gathers_batches_into_fewer_larger_stored_batches(tmp_path, capsys, 
     """store.write_runs: kernel batches of 2 runs gathered into stored batches of 4 (the last holds the rest);
     every run stored once, each stored batch whole in every table; a bad value is one line, nothing written."""
     root = tmp_path / "store"
-    p = _abm("run", f"store.root={root}", "n_seeds=10", "sim.batch_size=2", "store.write_runs=4",
-             "sim.duration_s=5", "progress=false", cwd=tmp_path)
-    assert p.returncode == 0, p.stderr
+    monkeypatch.chdir(tmp_path)  # in this process: what it stores (the console script's run: the tests above)
+    code, _, err = abm_here(capsys, "run", f"store.root={root}", "n_seeds=10", "sim.batch_size=2", "store.write_runs=4",
+                            "sim.duration_s=5", "progress=false")
+    assert code == 0, err
     for table in ("runs", "robots", "decisions"):
         parts = store.part_files(root, table, "default")
         assert len(parts) == 3, (table, parts)
     runs = store.scan(root, "runs").collect()
     assert sorted(runs["seed"].to_list()) == list(range(10))
     assert sorted(pl.read_parquet(f).height for f in store.part_files(root, "runs", "default")) == [2, 4, 4]
-    monkeypatch.chdir(tmp_path)  # the bad value in this process
     code, _, err = abm_here(capsys, "run", f"store.root={tmp_path / 'other'}", "store.write_runs=0")
     line = one_line(err)
     assert code == 2 and "store.write_runs" in line and "0" in line
