@@ -134,12 +134,13 @@ def _parts(root, table="runs"):
 
 # --- a real scheduler, two workers, one killed -----------------------------------------------------
 
-def test_evaluate_on_dask_survives_a_killed_worker_and_equals_local(tmp_path, cluster):
+def test_evaluate_on_dask_survives_a_killed_worker_and_equals_local(tmp_path, cluster, capsys, monkeypatch):
     """The reference campaign runs in this process (executor=inline: the local pool writes the same store,
     test_evaluate_inline_and_local_pool_write_the_same_store)."""
     from abm import cli
 
     local_root, dask_root = tmp_path / "local", tmp_path / "dask"
+    monkeypatch.chdir(tmp_path)
     cli.main(["abm", "evaluate", *SMALL, f"store.root={local_root}", "executor=inline"])  # the reference, here
     expected = _tables(local_root)
     assert expected["runs"].height == 12
@@ -177,11 +178,11 @@ def test_evaluate_on_dask_survives_a_killed_worker_and_equals_local(tmp_path, cl
         assert got[t].equals(expected[t]), t
     np.testing.assert_array_equal(got["runs"]["fitness"].to_numpy(), expected["runs"]["fitness"].to_numpy())
 
-    # a rerun on the one remaining worker finds everything stored and writes nothing
-    again = _abm("evaluate", *SMALL, f"store.root={dask_root}", "executor=dask",
-                 f"executor.scheduler_file={cluster['scheduler_file']}", cwd=tmp_path)
-    assert again.returncode == 0, again.stderr
-    assert "12 already stored, 0 to run" in again.stdout and len(_parts(dask_root)) == 6
+    # a rerun on the one remaining worker (in this process) finds everything stored and writes nothing
+    code, again, err = abm_here(capsys, "evaluate", *SMALL, f"store.root={dask_root}", "executor=dask",
+                                f"executor.scheduler_file={cluster['scheduler_file']}")
+    assert code == 0, err
+    assert "12 already stored, 0 to run" in again and len(_parts(dask_root)) == 6
 
 
 # --- an unreachable scheduler ----------------------------------------------------------------------
@@ -195,13 +196,14 @@ def _free_port() -> int:
 def test_unreachable_scheduler_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, monkeypatch):
     """In this process (no scheduler, no worker: nothing but a connection that fails)."""
     address = f"tcp://127.0.0.1:{_free_port()}"  # nothing listens there
-    dask_args = ["executor=dask", f"executor.address={address}", "executor.connect_timeout_s=2"]
+    # connect_timeout_s: how long the connection is retried; nothing will answer, so a short one only waits less
+    dask_args = ["executor=dask", f"executor.address={address}", "executor.connect_timeout_s=0.5"]
     cases = {
         "evaluate": (["evaluate", *SMALL, f"store.root={tmp_path / 's1'}", f"out_dir={tmp_path / 'o1'}", *dask_args],
-                     f"abm evaluate: error: executor.address='{address}': no Dask scheduler answered within 2 s"),
+                     f"abm evaluate: error: executor.address='{address}': no Dask scheduler answered within 0.5 s"),
         "optimize": (["optimize", "pso.n_particles=2", "pso.n_evals=2", "pso.n_iterations=1", "sim.duration_s=5",
                       f"store.root={tmp_path / 's2'}", f"out_dir={tmp_path / 'o2'}", "progress=false", *dask_args],
-                     f"abm optimize: error: executor.address='{address}': no Dask scheduler answered within 2 s"),
+                     f"abm optimize: error: executor.address='{address}': no Dask scheduler answered within 0.5 s"),
         "no scheduler file": (["evaluate", *SMALL, f"store.root={tmp_path / 's3'}", "executor=dask",
                                f"executor.scheduler_file={tmp_path / 'missing.json'}"],
                               "abm evaluate: error: executor.scheduler_file="),
@@ -235,15 +237,19 @@ def test_executor_config_is_checked_before_anything_starts():
 
 # --- optimize on a LocalCluster ---------------------------------------------------------------------
 
-def test_optimize_on_a_dask_localcluster_equals_the_local_pool(tmp_path):
+def test_optimize_on_a_dask_localcluster_equals_the_local_pool(tmp_path, capsys, monkeypatch):
+    """The local pool's optimization in this process (its workers are processes all the same); the Dask one
+    through a real `abm optimize`."""
     base = ["optimize", "pso.n_particles=3", "pso.n_evals=2", "pso.n_iterations=2", "pso.n_validation_seeds=2",
             "pso.n_validate_candidates=1", "sim.duration_s=30", "progress=false", "campaign=o",
             f"store.root={tmp_path / 'store'}"]
-    runs = {}
-    for kind in ("local", "dask"):
-        proc = _abm(*base, f"executor={kind}", "executor.workers=2", f"out_dir={tmp_path / kind}", cwd=tmp_path)
-        assert proc.returncode == 0, proc.stderr
-        runs[kind] = proc.stdout
+    monkeypatch.chdir(tmp_path)
+    code, out, err = abm_here(capsys, *base, "executor=local", "executor.workers=2", f"out_dir={tmp_path / 'local'}")
+    assert code == 0, err
+    runs = {"local": out}
+    proc = _abm(*base, "executor=dask", "executor.workers=2", f"out_dir={tmp_path / 'dask'}", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    runs["dask"] = proc.stdout
     evals = store.scan(tmp_path / "store", "pso_evals", "o").collect()
     a, b = (evals.filter(pl.col("optimization_id") == k).drop("optimization_id").sort("iteration", "particle",
                                                                                          "kind", "seed")
