@@ -101,12 +101,17 @@ def _cli_args(run, root, iters):
             "pso.n_evals=3", f"pso.n_iterations={iters}", "seed=5", f"store.root={root}", "campaign=k"], run
 
 
-def test_sigkill_then_resume_reaches_the_uninterrupted_final_state(tmp_path):
+def test_sigkill_then_resume_reaches_the_uninterrupted_final_state(tmp_path, capsys, monkeypatch):
+    """The killed optimization is a real process; the uninterrupted reference and the resume run in this
+    process (what they store and print)."""
     iters = 25
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     root = tmp_path / "store"
     args, ref = _cli_args(tmp_path / "ref", root, iters)
-    subprocess.run([*args, f"out_dir={ref}"], check=True, cwd=REPO, env=env, capture_output=True, timeout=120)
+    here = args[args.index("optimize") + 1:]
+    monkeypatch.chdir(tmp_path)
+    code, _, err = _abm(capsys, *here, f"out_dir={ref}")
+    assert code == 0, err
 
     killed = tmp_path / "killed"
     proc = subprocess.Popen([*args, f"out_dir={killed}"], cwd=REPO, env=env, stdout=subprocess.PIPE,
@@ -126,9 +131,9 @@ def test_sigkill_then_resume_reaches_the_uninterrupted_final_state(tmp_path):
     at_kill = checkpoint.load(killed).state.iteration
     assert 3 <= at_kill < iters, at_kill  # really interrupted mid-run
 
-    res = subprocess.run([*args, f"resume={killed}"], cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0, res.stderr
-    assert f"resumed at iteration {at_kill}" in res.stdout
+    code, out, err = _abm(capsys, *here, f"resume={killed}")
+    assert code == 0, err
+    assert f"resumed at iteration {at_kill}" in out
     a, b = checkpoint.load(ref), checkpoint.load(killed)
     assert core.states_equal(a.state, b.state)
     assert a.config_hash == b.config_hash and b.state.iteration == iters
