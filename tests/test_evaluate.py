@@ -132,7 +132,8 @@ def test_cli_small_grid_then_rerun_skips_everything(tmp_path, capsys, monkeypatc
     assert pl.read_parquet(folder / "summary.parquet").equals(summary)  # reproducible bootstrap
 
 
-def test_resume_after_sigkill_loses_nothing_and_duplicates_nothing(tmp_path):
+def test_resume_after_sigkill_loses_nothing_and_duplicates_nothing(tmp_path, capsys, monkeypatch):
+    """The killed campaigns are real processes; the resume that completes it runs in this process."""
     root = tmp_path / "store"
     n_runs = 4 * 16
     args = ["evaluate", "n_seeds=16", "sim.duration_s=600", "grid.fill_ratios=[0.48]", "sim.batch_size=1",
@@ -156,8 +157,9 @@ def test_resume_after_sigkill_loses_nothing_and_duplicates_nothing(tmp_path):
         stored = store.scan(root, "runs", "k").collect()
         assert stored["run_id"].n_unique() == stored.height < n_runs
     assert kills == 2, "the campaign finished before it could be killed: make it longer"
-    done = abm(*args, cwd=tmp_path)
-    assert f"{n_runs} runs in the grid" in done.stdout
+    monkeypatch.chdir(tmp_path)
+    code, done, err = abm_here(capsys, *args)
+    assert code == 0 and f"{n_runs} runs in the grid" in done, err
     runs = store.scan(root, "runs", "k").collect()
     assert runs.height == n_runs and runs["run_id"].n_unique() == n_runs
     # the interrupted campaign equals an uninterrupted one, run by run
