@@ -12,10 +12,14 @@ $(BIN)/.installed: pyproject.toml
 	$(BIN)/python -m pip install -q --no-compile -e .
 	touch $@
 
+# the two simulation kernels compile into numba's cache in the background meanwhile (tests/warm_kernels.py):
+# the test workers then load them instead of each compiling both
 $(BIN)/.tested: $(BIN)/.installed examples/strategy_plugin/pyproject.toml
-	$(BIN)/python -m pip install -q --no-compile -e '.[test]'
-	$(BIN)/python -m pip install -q --no-compile --no-deps -e examples/strategy_plugin
-	$(BIN)/python -m compileall -qq -j 0 $(VENV)/lib abm examples/strategy_plugin
+	$(BIN)/python tests/warm_kernels.py events & e=$$!; $(BIN)/python tests/warm_kernels.py stepped & s=$$!; \
+	$(BIN)/python -m pip install -q --no-compile -e '.[test]' && \
+	$(BIN)/python -m pip install -q --no-compile --no-deps -e examples/strategy_plugin && \
+	$(BIN)/python -m compileall -qq -j 0 $(VENV)/lib abm examples/strategy_plugin; rc=$$?; \
+	wait $$e || rc=1; wait $$s || rc=1; exit $$rc
 	touch $@
 
 $(BIN)/.notebook: $(BIN)/.tested
