@@ -385,13 +385,13 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
        696         the observation cycle (PAUSE, OBS, SEND) in one go
        730         closed-form walk and pause stretches: the segment, neighbours out of reach, walls
                        (skip.wall_trivial_steps), a step into CA at the end
-       848         the stretch applied: history, pose, walk counters, phase, clock
-       923         robots pressed together stand still together (static_cluster_steps)
-       986         one step taken alone: waits (PULL), the neighbours it senses or touches, alone_until
-      1068         its FSM transition (RW, CA, PAUSE, OBS: observe hook, SEND: message hook, PULL: pull hook,
+       854         the stretch applied: history, pose, walk counters, phase, clock
+       929         robots pressed together stand still together (static_cluster_steps)
+       992         one step taken alone: waits (PULL), the neighbours it senses or touches, alone_until
+      1074         its FSM transition (RW, CA, PAUSE, OBS: observe hook, SEND: message hook, PULL: pull hook,
                        CHECK)
-      1150         its move, contact against the neighbours' poses
-      1186       the end: a hearing rule's last sends, the last samples, covered tiles, beliefs, outputs"""
+      1156         its move, contact against the neighbours' poses
+      1192       the end: a hearing rule's last sends, the last samples, covered tiles, beliefs, outputs"""
     n = dims[D_N]
     n_tiles = dims[D_TILES]
     n_steps = dims[D_STEPS]
@@ -827,10 +827,16 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                         # computed before the call: a conditional among the arguments defeats numba's pruning of
                         # the reference counts around the call)
                         cont_from = 1 if new_seg else 0
-                        k, n_exit = wall_trivial_steps(k, moving, blocked, xs[j], ys[j], cos_th[j], sin_th[j], sdx, sdy,
-                                                       c_seg, layout, size_m, step_m, thr_m, clear_m, sx, sy, sc, ss, sk,
-                                                       dtheta, spin_tab, noise_key[j], t, d_mm, noise_mm, band_mm,
-                                                       range_mm, can_skip, cont_from)
+                        # far from every wall (two windows in three): wall_trivial_steps' own first test, here (a call
+                        # costs 40 ns: its thirty arguments)
+                        far_m = min(min(xs[j], ys[j]), min(size_m - xs[j], size_m - ys[j])) - eps
+                        if can_skip and far_m >= clear_m + (step_m * k if moving else 0.0):
+                            n_exit = 0
+                        else:
+                            k, n_exit = wall_trivial_steps(k, moving, blocked, xs[j], ys[j], cos_th[j], sin_th[j], sdx,
+                                                           sdy, c_seg, layout, size_m, step_m, thr_m, clear_m, sx, sy, sc,
+                                                           ss, sk, dtheta, spin_tab, noise_key[j], t, d_mm, noise_mm,
+                                                           band_mm, range_mm, can_skip, cont_from)
                         # step t + k reads < d (walls only: the neighbours are out of reach for all k_in steps), so
                         # it goes to CA with its wheel command unchanged: known here, unless that command is one
                         # the window did not bound (a new segment that never started, other than a stop)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from numba import njit, uint64
 
 from abm.kernels import rng
 from abm.kernels.controller import FORWARD, LEFT, STOP
@@ -76,6 +76,41 @@ def _front_wall_margin(layout, x, y, c, s, size_m, thr_m):
         uy = s * layout[q, 2] + c * layout[q, 3]
         g = min(g, min(min((size_m - ox) - thr_m * ux, ox + thr_m * ux), min((size_m - oy) - thr_m * uy, oy + thr_m * uy)))
     return g
+
+
+@njit(cache=True, _nrt=False)
+def _spin_margin_reads(layout, x, y, c, s, size_m, thr_m, range_mm, noise_mm, noise_key_i, t, d, band):
+    """A spin step at pose (x, y, c, s) in one pass over the front sensors: `_front_wall_margin` (>= 0: no
+    sensor in the band), and where it is negative the `_triggers` of the sensors `_front_in_band` selects, in
+    their order, each read as soon as its ray is known (the same arithmetic as those three: one ray a sensor
+    instead of three). Returns (margin, whether a sensor reads < d at step t)."""
+    g = math.inf
+    step_k = uint64(0)
+    keyed = False
+    for q in range(4):
+        px = layout[q, 0]
+        py = layout[q, 1]
+        ox = x + px * c - py * s
+        oy = y + px * s + py * c
+        ux = c * layout[q, 2] - s * layout[q, 3]
+        uy = s * layout[q, 2] + c * layout[q, 3]
+        g = min(g, min(min((size_m - ox) - thr_m * ux, ox + thr_m * ux), min((size_m - oy) - thr_m * uy, oy + thr_m * uy)))
+        if (ux > 0.0 and (size_m - ox) < thr_m * ux) or (ux < 0.0 and ox < -thr_m * ux) or (
+                uy > 0.0 and (size_m - oy) < thr_m * uy) or (uy < 0.0 and oy < -thr_m * uy):
+            e = min(wall_distance_m(ox, oy, ux, uy, size_m) * 1000.0, range_mm)  # (wall_reading_mm's)
+            if e - band >= d:
+                continue
+            if e + band < d:
+                return g, True
+            if noise_mm > 0.0:
+                if not keyed:
+                    step_k = rng.step_key(noise_key_i, t)
+                    keyed = True
+                if noisy_reading_mm(e, noise_mm, rng.sensor_normal(step_k, q), range_mm) < d:
+                    return g, True
+            elif e < d:
+                return g, True
+    return g, False
 
 
 @njit(cache=True, _nrt=False)
@@ -353,14 +388,13 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
     ca = c
     sa = s
     while m < k:
-        margin = _front_wall_margin(layout, x, y, ca, sa, size_m, thr_s)
+        margin, hit = _spin_margin_reads(layout, x, y, ca, sa, size_m, thr_s, range_mm, noise_mm, noise_key_i,
+                                         t_first + m, d_mm, band_mm)
+        if hit:
+            return m, 0
         if margin >= 0.0:
             m += whole_steps(margin / rate) + 1
         else:
-            need = _front_in_band(layout, x, y, ca, sa, size_m, thr_s)
-            if need != 0 and _triggers(layout, need, x, y, ca, sa, size_m, range_mm, noise_mm,
-                                       rng.step_key(noise_key_i, t_first + m), d_mm, band_mm):
-                return m, 0
             m += 1
         if m < k:  # the heading at step m, exactly as the stepped kernel has it
             ca, sa = spin_cos_sin(seg_c_i, seg_s_i, seg_k_i + m, cmd_i == LEFT, spin_tab, dtheta)
