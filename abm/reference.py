@@ -107,6 +107,11 @@ class ReferenceRun:
         self.layout = sc.layout()
         # the sensors' (x, y, cos, sin) rows as Python floats: the same doubles, without numpy's per-scalar cost
         self.sensors = [tuple(float(v) for v in row) for row in self.layout]
+        # each robot's counter-based streams (SPEC 7), keyed once per run
+        self.noise_key = [rng.py_stream_key(self.key, rng.PURPOSE_NOISE, r.index) for r in self.robots]
+        self.walk_key = [rng.py_stream_key(self.key, rng.PURPOSE_WALK, r.index) for r in self.robots]
+        self.drop_key = [rng.py_stream_key(self.key, rng.PURPOSE_DROP, r.index) for r in self.robots]
+        self.colour_key = [rng.py_stream_key(self.key, rng.PURPOSE_COLOUR, r.index) for r in self.robots]
         self.queue: list = []
         self.sampled: set[int] = set()
         self.step_m = sc.robot.speed_mps * sc.sim.dt_s
@@ -137,7 +142,7 @@ class ReferenceRun:
         seq = r.sent
         r.sent += 1
         comms = self.sc.comms
-        dk = rng.py_stream_key(self.key, rng.PURPOSE_DROP, r.index)
+        dk = self.drop_key[r.index]
         for q in self.robots:
             if q is r:
                 continue
@@ -154,7 +159,7 @@ class ReferenceRun:
         xs = [q.x for q in self.robots]  # (lists: the ray cast's plain-Python form indexes them body by body)
         ys = [q.y for q in self.robots]
         c, s = r.c, r.s
-        nk = rng.py_stream_key(self.key, rng.PURPOSE_NOISE, r.index)
+        step_key = rng.py_mix(self.noise_key[r.index], self.t)  # py_sensor_normal's (robot, step) key, once
         out = []
         rng_mm, noise = self.sc.robot.sensor_range_mm, self.sc.robot.sensor_noise_mm
         size_m, radius_m, cast = self.sc.arena.size_m, self.sc.robot.radius_m, ray_distance_m.py_func
@@ -168,7 +173,7 @@ class ReferenceRun:
             if noise == 0.0:
                 out.append(exact)
                 continue
-            v = exact + noise * rng.py_sensor_normal(nk, self.t, k)
+            v = exact + noise * rng.py_normal_zig(rng.py_mix(step_key, k))  # = rng.py_sensor_normal(key, t, k)
             out.append(min(max(v, 0.0), rng_mm))
         return out
 
@@ -187,7 +192,7 @@ class ReferenceRun:
             self.set_command(r, r.turn_dir)
             r.turn_count -= 1
         else:
-            wk = rng.py_stream_key(self.key, rng.PURPOSE_WALK, r.index)
+            wk = self.walk_key[r.index]
             c3 = 3 * r.draws
             r.forward_count = int(rng.py_uniform01(rng.py_mix(wk, c3)) * int(self.c.s))
             r.turn_count = int(rng.py_uniform01(rng.py_mix(wk, c3 + 1)) * self.c.turn_steps_max)
@@ -250,7 +255,7 @@ class ReferenceRun:
             if r.stuck >= 0:
                 colour = r.stuck
             elif flip > 0:
-                fk = rng.py_stream_key(self.key, rng.PURPOSE_COLOUR, r.index)
+                fk = self.colour_key[r.index]
                 if rng.py_uniform01(rng.py_mix(fk, r.o)) < flip:
                     colour = 1 - colour
             r.alpha += colour
