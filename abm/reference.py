@@ -1,10 +1,11 @@
 """Plain-Python reference of one run's step semantics (SPEC 2-7), slow and obviously literal.
 
-No skipping: every robot in RW or CA reads all ten sensors with noise every step; the radio is a
-heapq of events keyed (delivery step, sender, sequence, receiver). Shared pieces are only the
-pure functions whose own tests pin them down (counter-based hashes, the ray cast, scipy's betainc),
-so the numba kernel's optimisations (bounded sensing skips, ring-buffer queue, early exits) are
-what this checks. The decision rule is the strategy's own reference (abm.strategies.reference.RuleReference),
+No skipping of what could matter: every robot in RW reads its four front sensors with noise every step
+(the only ones RW looks at), in CA all ten; a ray cast leaves out only the bodies beyond every sensor's
+range (they cannot change a reading); the radio is a heapq of events keyed (delivery step, sender,
+sequence, receiver). Shared pieces are only the pure functions whose own tests pin them down
+(counter-based hashes, the ray cast, scipy's betainc), so the numba kernel's optimisations (bounded
+sensing skips, ring-buffer queue, early exits) are what this checks. The decision rule is the strategy's own reference (abm.strategies.reference.RuleReference),
 called hook by hook where the kernels call its numba hooks: a plug-in's tests hold its rule to this run
 (`compare_with_kernel(ReferenceRun(sc, controller, seed).run(sc.n_steps), simulate(sc, controller, [seed],
 msg_capacity=...))` is empty when kernel and reference agree).
@@ -107,6 +108,12 @@ class ReferenceRun:
         self.layout = sc.layout()
         # the sensors' (x, y, cos, sin) rows as Python floats: the same doubles, without numpy's per-scalar cost
         self.sensors = [tuple(float(v) for v in row) for row in self.layout]
+        # a body whose centre is farther than this from a robot's centre is beyond every sensor's range (range +
+        # the farthest sensor origin + the body radius, and 1 mm to spare): its ray hit would be at least the range,
+        # so it cannot change any reading (min(t, range)) and the ray casts leave it out
+        reach = (sc.robot.sensor_range_mm / 1000.0 + max(math.hypot(px, py) for px, py, _, _ in self.sensors)
+                 + sc.robot.radius_m + 1e-3)
+        self.reach2 = reach * reach
         # each robot's counter-based streams (SPEC 7), keyed once per run
         self.noise_key = [rng.py_stream_key(self.key, rng.PURPOSE_NOISE, r.index) for r in self.robots]
         self.walk_key = [rng.py_stream_key(self.key, rng.PURPOSE_WALK, r.index) for r in self.robots]
@@ -155,20 +162,26 @@ class ReferenceRun:
                 r.dropped += 1
 
     # ---- sensing ------------------------------------------------------------------------
-    def readings(self, r: Robot) -> list[float]:
-        xs = [q.x for q in self.robots]  # (lists: the ray cast's plain-Python form indexes them body by body)
-        ys = [q.y for q in self.robots]
+    def readings(self, r: Robot, n_sensors: int = 10) -> list[float]:
+        """Sensors 0..n_sensors-1 of robot r at step t (SPEC 3), each with its counter-based noise."""
+        # the other bodies within reach of r's sensors (the farther ones cannot change a reading), in index order
+        xs, ys, reach2 = [], [], self.reach2
+        for q in self.robots:
+            if q is not r and (r.x - q.x) ** 2 + (r.y - q.y) ** 2 <= reach2:
+                xs.append(q.x)
+                ys.append(q.y)
         c, s = r.c, r.s
         step_key = rng.py_mix(self.noise_key[r.index], self.t)  # py_sensor_normal's (robot, step) key, once
         out = []
         rng_mm, noise = self.sc.robot.sensor_range_mm, self.sc.robot.sensor_noise_mm
         size_m, radius_m, cast = self.sc.arena.size_m, self.sc.robot.radius_m, ray_distance_m.py_func
-        for k, (px, py, ch, sh) in enumerate(self.sensors):
+        for k in range(n_sensors):
+            px, py, ch, sh = self.sensors[k]
             ox = r.x + px * c - py * s
             oy = r.y + px * s + py * c
             ux = c * ch - s * sh
             uy = s * ch + c * sh
-            t = cast(ox, oy, ux, uy, size_m, xs, ys, len(xs), r.index, radius_m)
+            t = cast(ox, oy, ux, uy, size_m, xs, ys, len(xs), -1, radius_m)
             exact = min(t * 1000.0, rng_mm)
             if noise == 0.0:
                 out.append(exact)
@@ -214,8 +227,8 @@ class ReferenceRun:
         else:
             r.ca_run = 0
         if r.state == RW:
-            s = self.readings(r)
-            if any(v < d for v in s[:4]):
+            s = self.readings(r, 4)  # RW reads only the four front sensors (the others would go unused)
+            if any(v < d for v in s):
                 r.state = CA
                 return
             if (t + r.index) % int(c.tau) == 0:
