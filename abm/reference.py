@@ -5,10 +5,11 @@ No skipping of what could matter: every robot in RW reads its four front sensors
 range (they cannot change a reading); the radio is a heapq of events keyed (delivery step, sender,
 sequence, receiver). Shared pieces are only the pure functions whose own tests pin them down
 (counter-based hashes, the ray cast, scipy's betainc), so the numba kernel's optimisations (bounded
-sensing skips, ring-buffer queue, early exits) are what this checks. The decision rule is the strategy's own reference (abm.strategies.reference.RuleReference),
-called hook by hook where the kernels call its numba hooks: a plug-in's tests hold its rule to this run
-(`compare_with_kernel(ReferenceRun(sc, controller, seed).run(sc.n_steps), simulate(sc, controller, [seed],
-msg_capacity=...))` is empty when kernel and reference agree).
+sensing skips, ring-buffer queue, early exits) are what this checks. The decision rule is the strategy's
+own reference (abm.strategies.reference.RuleReference), called hook by hook where the kernels call its
+numba hooks: a plug-in's tests hold its rule to this run (`compare_with_kernel(ReferenceRun(sc,
+controller, seed).run(sc.n_steps), simulate(sc, controller, [seed], msg_capacity=...))` is empty when
+kernel and reference agree).
 """
 
 from __future__ import annotations
@@ -122,6 +123,9 @@ class ReferenceRun:
         self.queue: list = []
         self.sampled: set[int] = set()
         self.step_m = sc.robot.speed_mps * sc.sim.dt_s
+        # a move stays inside [radius, size - radius]^2 and clear of every other body ((2 radius)^2 apart)
+        rad = sc.robot.radius_m
+        self.inside_lo, self.inside_hi, self.contact2 = rad, sc.arena.size_m - rad, (2 * rad) ** 2
         self.dtheta = 2.0 * sc.robot.speed_mps / sc.robot.track_m * sc.sim.dt_s
         self.t = 0
         self.messages: list = []  # (send_step, deliver_step, sender, receiver, value)
@@ -170,23 +174,24 @@ class ReferenceRun:
             if q is not r and (r.x - q.x) ** 2 + (r.y - q.y) ** 2 <= reach2:
                 xs.append(q.x)
                 ys.append(q.y)
-        c, s = r.c, r.s
+        x, y, c, s = r.x, r.y, r.c, r.s
         step_key = rng.py_mix(self.noise_key[r.index], self.t)  # py_sensor_normal's (robot, step) key, once
         out = []
         rng_mm, noise = self.sc.robot.sensor_range_mm, self.sc.robot.sensor_noise_mm
         size_m, radius_m, cast = self.sc.arena.size_m, self.sc.robot.radius_m, ray_distance_m.py_func
+        mix, normal, sensors, n_bodies = rng.py_mix, rng.py_normal_zig, self.sensors, len(xs)
         for k in range(n_sensors):
-            px, py, ch, sh = self.sensors[k]
-            ox = r.x + px * c - py * s
-            oy = r.y + px * s + py * c
+            px, py, ch, sh = sensors[k]
+            ox = x + px * c - py * s
+            oy = y + px * s + py * c
             ux = c * ch - s * sh
             uy = s * ch + c * sh
-            t = cast(ox, oy, ux, uy, size_m, xs, ys, len(xs), -1, radius_m)
+            t = cast(ox, oy, ux, uy, size_m, xs, ys, n_bodies, -1, radius_m)
             exact = min(t * 1000.0, rng_mm)
             if noise == 0.0:
                 out.append(exact)
                 continue
-            v = exact + noise * rng.py_normal_zig(rng.py_mix(step_key, k))  # = rng.py_sensor_normal(key, t, k)
+            v = exact + noise * normal(mix(step_key, k))  # = rng.py_sensor_normal(key, t, k)
             out.append(min(max(v, 0.0), rng_mm))
         return out
 
@@ -310,10 +315,9 @@ class ReferenceRun:
             sign = 1.0 if r.command == "forward" else -1.0
             nx = x0 + k * dx if sign > 0 else x0 - k * dx
             ny = y0 + k * dy if sign > 0 else y0 - k * dy
-            rad = self.sc.robot.radius_m
-            inside = rad <= nx <= self.sc.arena.size_m - rad and rad <= ny <= self.sc.arena.size_m - rad
-            clear = all((nx - q.x) ** 2 + (ny - q.y) ** 2 >= (2 * rad) ** 2 for q in self.robots if q is not r)
-            if inside and clear:
+            lo, hi, contact2 = self.inside_lo, self.inside_hi, self.contact2
+            inside = lo <= nx <= hi and lo <= ny <= hi
+            if inside and all((nx - q.x) ** 2 + (ny - q.y) ** 2 >= contact2 for q in self.robots if q is not r):
                 r.moves = k
                 r.x, r.y = nx, ny
         elif r.command in ("left", "right"):
