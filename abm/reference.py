@@ -1,13 +1,15 @@
 """Plain-Python reference of one run's step semantics (SPEC 2-7), slow and obviously literal.
 
-No skipping: every robot in RW or CA reads all ten sensors with noise every step; the radio is a
-heapq of events keyed (delivery step, sender, sequence, receiver). Shared pieces are only the
-pure functions whose own tests pin them down (counter-based hashes, the ray cast, scipy's betainc),
-so the numba kernel's optimisations (bounded sensing skips, ring-buffer queue, early exits) are
-what this checks. The decision rule is the strategy's own reference (abm.strategies.reference.RuleReference),
-called hook by hook where the kernels call its numba hooks: a plug-in's tests hold its rule to this run
-(`compare_with_kernel(ReferenceRun(sc, controller, seed).run(sc.n_steps), simulate(sc, controller, [seed],
-msg_capacity=...))` is empty when kernel and reference agree).
+No skipping of what could matter: every robot in RW reads its four front sensors with noise every step
+(the only ones RW looks at), in CA all ten; a ray cast leaves out only the bodies beyond every sensor's
+range (they cannot change a reading); the radio is a heapq of events keyed (delivery step, sender,
+sequence, receiver). Shared pieces are only the pure functions whose own tests pin them down
+(counter-based hashes, the ray cast, scipy's betainc), so the numba kernel's optimisations (bounded
+sensing skips, ring-buffer queue, early exits) are what this checks. The decision rule is the strategy's
+own reference (abm.strategies.reference.RuleReference), called hook by hook where the kernels call its
+numba hooks: a plug-in's tests hold its rule to this run (`compare_with_kernel(ReferenceRun(sc,
+controller, seed).run(sc.n_steps), simulate(sc, controller, [seed], msg_capacity=...))` is empty when
+kernel and reference agree).
 """
 
 from __future__ import annotations
@@ -107,9 +109,23 @@ class ReferenceRun:
         self.layout = sc.layout()
         # the sensors' (x, y, cos, sin) rows as Python floats: the same doubles, without numpy's per-scalar cost
         self.sensors = [tuple(float(v) for v in row) for row in self.layout]
+        # a body whose centre is farther than this from a robot's centre is beyond every sensor's range (range +
+        # the farthest sensor origin + the body radius, and 1 mm to spare): its ray hit would be at least the range,
+        # so it cannot change any reading (min(t, range)) and the ray casts leave it out
+        reach = (sc.robot.sensor_range_mm / 1000.0 + max(math.hypot(px, py) for px, py, _, _ in self.sensors)
+                 + sc.robot.radius_m + 1e-3)
+        self.reach2 = reach * reach
+        # each robot's counter-based streams (SPEC 7), keyed once per run
+        self.noise_key = [rng.py_stream_key(self.key, rng.PURPOSE_NOISE, r.index) for r in self.robots]
+        self.walk_key = [rng.py_stream_key(self.key, rng.PURPOSE_WALK, r.index) for r in self.robots]
+        self.drop_key = [rng.py_stream_key(self.key, rng.PURPOSE_DROP, r.index) for r in self.robots]
+        self.colour_key = [rng.py_stream_key(self.key, rng.PURPOSE_COLOUR, r.index) for r in self.robots]
         self.queue: list = []
         self.sampled: set[int] = set()
         self.step_m = sc.robot.speed_mps * sc.sim.dt_s
+        # a move stays inside [radius, size - radius]^2 and clear of every other body ((2 radius)^2 apart)
+        rad = sc.robot.radius_m
+        self.inside_lo, self.inside_hi, self.contact2 = rad, sc.arena.size_m - rad, (2 * rad) ** 2
         self.dtheta = 2.0 * sc.robot.speed_mps / sc.robot.track_m * sc.sim.dt_s
         self.t = 0
         self.messages: list = []  # (send_step, deliver_step, sender, receiver, value)
@@ -137,7 +153,7 @@ class ReferenceRun:
         seq = r.sent
         r.sent += 1
         comms = self.sc.comms
-        dk = rng.py_stream_key(self.key, rng.PURPOSE_DROP, r.index)
+        dk = self.drop_key[r.index]
         for q in self.robots:
             if q is r:
                 continue
@@ -150,25 +166,32 @@ class ReferenceRun:
                 r.dropped += 1
 
     # ---- sensing ------------------------------------------------------------------------
-    def readings(self, r: Robot) -> list[float]:
-        xs = [q.x for q in self.robots]  # (lists: the ray cast's plain-Python form indexes them body by body)
-        ys = [q.y for q in self.robots]
-        c, s = r.c, r.s
-        nk = rng.py_stream_key(self.key, rng.PURPOSE_NOISE, r.index)
+    def readings(self, r: Robot, n_sensors: int = 10) -> list[float]:
+        """Sensors 0..n_sensors-1 of robot r at step t (SPEC 3), each with its counter-based noise."""
+        # the other bodies within reach of r's sensors (the farther ones cannot change a reading), in index order
+        xs, ys, reach2 = [], [], self.reach2
+        for q in self.robots:
+            if q is not r and (r.x - q.x) ** 2 + (r.y - q.y) ** 2 <= reach2:
+                xs.append(q.x)
+                ys.append(q.y)
+        x, y, c, s = r.x, r.y, r.c, r.s
+        step_key = rng.py_mix(self.noise_key[r.index], self.t)  # py_sensor_normal's (robot, step) key, once
         out = []
         rng_mm, noise = self.sc.robot.sensor_range_mm, self.sc.robot.sensor_noise_mm
         size_m, radius_m, cast = self.sc.arena.size_m, self.sc.robot.radius_m, ray_distance_m.py_func
-        for k, (px, py, ch, sh) in enumerate(self.sensors):
-            ox = r.x + px * c - py * s
-            oy = r.y + px * s + py * c
+        mix, normal, sensors, n_bodies = rng.py_mix, rng.py_normal_zig, self.sensors, len(xs)
+        for k in range(n_sensors):
+            px, py, ch, sh = sensors[k]
+            ox = x + px * c - py * s
+            oy = y + px * s + py * c
             ux = c * ch - s * sh
             uy = s * ch + c * sh
-            t = cast(ox, oy, ux, uy, size_m, xs, ys, len(xs), r.index, radius_m)
+            t = cast(ox, oy, ux, uy, size_m, xs, ys, n_bodies, -1, radius_m)
             exact = min(t * 1000.0, rng_mm)
             if noise == 0.0:
                 out.append(exact)
                 continue
-            v = exact + noise * rng.py_sensor_normal(nk, self.t, k)
+            v = exact + noise * normal(mix(step_key, k))  # = rng.py_sensor_normal(key, t, k)
             out.append(min(max(v, 0.0), rng_mm))
         return out
 
@@ -187,7 +210,7 @@ class ReferenceRun:
             self.set_command(r, r.turn_dir)
             r.turn_count -= 1
         else:
-            wk = rng.py_stream_key(self.key, rng.PURPOSE_WALK, r.index)
+            wk = self.walk_key[r.index]
             c3 = 3 * r.draws
             r.forward_count = int(rng.py_uniform01(rng.py_mix(wk, c3)) * int(self.c.s))
             r.turn_count = int(rng.py_uniform01(rng.py_mix(wk, c3 + 1)) * self.c.turn_steps_max)
@@ -209,8 +232,8 @@ class ReferenceRun:
         else:
             r.ca_run = 0
         if r.state == RW:
-            s = self.readings(r)
-            if any(v < d for v in s[:4]):
+            s = self.readings(r, 4)  # RW reads only the four front sensors (the others would go unused)
+            if any(v < d for v in s):
                 r.state = CA
                 return
             if (t + r.index) % int(c.tau) == 0:
@@ -250,7 +273,7 @@ class ReferenceRun:
             if r.stuck >= 0:
                 colour = r.stuck
             elif flip > 0:
-                fk = rng.py_stream_key(self.key, rng.PURPOSE_COLOUR, r.index)
+                fk = self.colour_key[r.index]
                 if rng.py_uniform01(rng.py_mix(fk, r.o)) < flip:
                     colour = 1 - colour
             r.alpha += colour
@@ -292,10 +315,9 @@ class ReferenceRun:
             sign = 1.0 if r.command == "forward" else -1.0
             nx = x0 + k * dx if sign > 0 else x0 - k * dx
             ny = y0 + k * dy if sign > 0 else y0 - k * dy
-            rad = self.sc.robot.radius_m
-            inside = rad <= nx <= self.sc.arena.size_m - rad and rad <= ny <= self.sc.arena.size_m - rad
-            clear = all((nx - q.x) ** 2 + (ny - q.y) ** 2 >= (2 * rad) ** 2 for q in self.robots if q is not r)
-            if inside and clear:
+            lo, hi, contact2 = self.inside_lo, self.inside_hi, self.contact2
+            inside = lo <= nx <= hi and lo <= ny <= hi
+            if inside and all((nx - q.x) ** 2 + (ny - q.y) ** 2 >= contact2 for q in self.robots if q is not r):
                 r.moves = k
                 r.x, r.y = nx, ny
         elif r.command in ("left", "right"):
