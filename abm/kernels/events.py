@@ -115,8 +115,7 @@ from abm.kernels.stepped import (
 )
 from abm.kernels import cells as CL
 from abm.kernels import schedule as HEAP
-from abm.kernels.radio import (absorb_sends, absorb_totals, bucket_send, deliveries_from_totals, inbox_at_pull,
-                               inbox_in_line)
+from abm.kernels.radio import absorb_sends, absorb_totals, bucket_send, deliveries_from_totals, inbox_at_pull
 from abm.kernels.sensing import exact_reading_mm, noisy_reading_mm
 from abm.kernels.threads import deal
 from abm.strategies.interface import NEVER, NO_MESSAGE
@@ -177,34 +176,6 @@ def _pose_at(i, t, ct, xs, ys, hx, hy, hmask, step_m):
     if ct > t:
         return hx[i, t & hmask], hy[i, t & hmask], 0.0
     return xs[i], ys[i], step_m * (t - ct)
-
-
-IN_LINE_ROBOTS = 8  # swarms up to this size pull in line (a check over every other robot per PULL)
-IN_LINE_SPAN = 512  # steps of send buckets an in-line PULL may count (absorbed .. t - 1)
-
-
-@njit(cache=True, _nrt=False)
-def _quiet_before(t, j, n, clock, fsm, phase, pause_ctr, tau, pause_steps):
-    """Can no robot behind step t still send before t? A robot at clock c sends only at the SEND step of an
-    observation cycle: c in SEND; c + 1 from OBS; c + pause_ctr + 2 from PAUSE; else (RW, CA, PULL, CHECK) not
-    before its next observation tick, at c + (tau - phase) % tau at the earliest (the first step of phase 0;
-    a tick in CA is missed), then pause_steps + 3 steps later. (No timed strategy: their timers send too.)"""
-    for i in range(n):
-        c = clock[i]
-        if i == j or c >= t:
-            continue
-        st = fsm[i]
-        if st == SEND:
-            return False
-        if st == OBS:
-            first = c + 1
-        elif st == PAUSE:
-            first = c + pause_ctr[i] + 2
-        else:
-            first = c + (tau - phase[i]) % tau + pause_steps + 3
-        if first < t:
-            return False
-    return True
 
 
 @njit(cache=True, _nrt=False)
@@ -399,28 +370,28 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     Map (lines of this file). The loop is written out, not split into a function per phase: the per-step code
     factored into shared inlined helpers measured 10-20 % slower here (abm.kernels.stepped's docstring), and a
     call per phase would pass some forty arrays (reference counts: abm.kernels.stepped).
-       424       constants and reaches: sensing skip bounds, r_contact, r_rw, r_ca, r_alone
-       472       per-robot state: poses, motion segments, FSM counters, Beta posteriors, decisions, keys
-       529       the strategy's state (si, sf), its keys, timer_next / timer_wait, init hook
-       549       clocks, pose history rings, per-step send buckets, neighbour buffers
-       569       series samples (per robot, or a barrier when readings are recorded)
-       584       large swarms: cell list, clock heap, candidate radius; radio rings and running totals
-       623       scheduler loop: the robot j with the lowest clock
-       634         sends of steps every robot has passed enter the inboxes (or the hearing rule's receive)
-       672         how far robot j may run: history, barrier sample, its next sample
-       681         the robots that may matter to it (all, or the cell list's)
-       687       robot j's run, until it must wait:
-       706         its timed event (the strategy's timer; waits for messages where timer_wait says so)
-       728         the observation cycle (PAUSE, OBS, SEND) in one go
-       762         closed-form walk and pause stretches: the segment, neighbours out of reach, walls
+       395       constants and reaches: sensing skip bounds, r_contact, r_rw, r_ca, r_alone
+       443       per-robot state: poses, motion segments, FSM counters, Beta posteriors, decisions, keys
+       500       the strategy's state (si, sf), its keys, timer_next / timer_wait, init hook
+       520       clocks, pose history rings, per-step send buckets, neighbour buffers
+       540       series samples (per robot, or a barrier when readings are recorded)
+       555       large swarms: cell list, clock heap, candidate radius; radio rings and running totals
+       591       scheduler loop: the robot j with the lowest clock
+       602         sends of steps every robot has passed enter the inboxes (or the hearing rule's receive)
+       640         how far robot j may run: history, barrier sample, its next sample
+       649         the robots that may matter to it (all, or the cell list's)
+       655       robot j's run, until it must wait:
+       674         its timed event (the strategy's timer; waits for messages where timer_wait says so)
+       696         the observation cycle (PAUSE, OBS, SEND) in one go
+       730         closed-form walk and pause stretches: the segment, neighbours out of reach, walls
                        (skip.wall_trivial_steps), a step into CA at the end
-       886         the stretch applied: history, pose, walk counters, phase, clock
-       961         robots pressed together stand still together (static_cluster_steps)
-       1024        one step taken alone: waits (PULL), the neighbours it senses or touches, alone_until
-      1112         its FSM transition (RW, CA, PAUSE, OBS: observe hook, SEND: message hook, PULL: pull hook,
+       854         the stretch applied: history, pose, walk counters, phase, clock
+       929         robots pressed together stand still together (static_cluster_steps)
+       992         one step taken alone: waits (PULL), the neighbours it senses or touches, alone_until
+      1074         its FSM transition (RW, CA, PAUSE, OBS: observe hook, SEND: message hook, PULL: pull hook,
                        CHECK)
-      1197         its move, contact against the neighbours' poses
-      1233       the end: a hearing rule's last sends, the last samples, covered tiles, beliefs, outputs"""
+      1156         its move, contact against the neighbours' poses
+      1192       the end: a hearing rule's last sends, the last samples, covered tiles, beliefs, outputs"""
     n = dims[D_N]
     n_tiles = dims[D_TILES]
     n_steps = dims[D_STEPS]
@@ -615,9 +586,6 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
     # the paper's radio: running totals instead of n - 1 inbox updates per message (radio.absorb_sends)
     tot = np.zeros(3, np.int64)
     totals = comm_range == math.inf and drop_p == 0.0 and latency == 1 and not each
-    # small swarms with the paper's radio: a PULL whose sends are all made (no robot behind can still send before
-    # it) goes on in line instead of waiting for the others to catch up (radio.inbox_in_line)
-    in_line = totals and not timed and not use_cells and n <= IN_LINE_ROBOTS
     own = np.zeros((n if totals else 0, 5), np.int64)
 
     while True:
@@ -1022,14 +990,8 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
                         continue
 
             # one step t of robot j: may it go, and which robots can it sense or touch?
-            pull_in_line = False
             if st == PULL and others_min < t - latency + 1 + a_lag:
-                # a robot has not sent all it may send before t - latency + 1 (deliverable by t): wait, unless none
-                # can send before t any more
-                if not (in_line and t - absorbed <= IN_LINE_SPAN and _quiet_before(t, j, n, clock, fsm, phase,
-                                                                                     pause_ctr, tau, pause_steps)):
-                    break
-                pull_in_line = True
+                break  # a robot has not sent all it may send before t - latency + 1 (deliverable by t)
             if st == PULL and not totals and absorbed < min(t, others_min) - a_lag:
                 waiting = False
                 for q in range(absorbed, min(t, others_min) - a_lag):
@@ -1168,13 +1130,10 @@ def simulate_run_async(white, x0, y0, th0, run_key, ci, cf, phys, dims, layout, 
             elif st == PULL:
                 # every other robot has executed step t - latency: all sends deliverable by t are complete (and
                 # absorbed, but with the paper radio's totals)
-                if pull_in_line:
-                    inbox_in_line(j, t, absorbed, hmask, b_cnt, b_sender, b_val, inbox_white, inbox_n, tot, own)
-                else:
-                    if totals:
-                        absorbed = absorb_totals(absorbed, min(t, others_min), n_steps, hmask, b_cnt, b_sender, b_val,
-                                                 tot, own)
-                    inbox_at_pull(j, t, inbox_white, inbox_n, pend, tot, own)
+                if totals:
+                    absorbed = absorb_totals(absorbed, min(t, others_min), n_steps, hmask, b_cnt, b_sender, b_val, tot,
+                                             own)
+                inbox_at_pull(j, t, inbox_white, inbox_n, pend, tot, own)
                 fsm[j] = rule.pull(j, t, strat_key, rsi, rsf, pi, pf, alpha, beta, inbox_white, inbox_n, ri, pulled_a,
                                    pulled_b, side, decision, obs_start, theta, p_c)
                 pair_of[j] = -1

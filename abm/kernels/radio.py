@@ -97,27 +97,6 @@ def inbox_at_pull(k, t, inbox_white, inbox_n, pend, tot, own):
 
 
 @njit(cache=True, _nrt=False)
-def inbox_in_line(k, t, absorbed, hmask, b_cnt, b_sender, b_val, inbox_white, inbox_n, tot, own):
-    """Robot k pulls at step t while the sends of steps absorbed .. t - 1 still wait in their buckets (the paper's
-    radio, running totals): they are complete (the event kernel checked that no robot behind can still send
-    before t), so its inbox is `inbox_at_pull`'s with them counted in, and nothing is absorbed. What the PULL
-    consumes (O_BASE_*) counts them too: once they are absorbed, tot less robot k's own sends has grown by
-    exactly what k has already consumed."""
-    white = np.int64(0)
-    cnt = np.int64(0)
-    for q in range(absorbed, t):
-        slot = q & hmask
-        for e in range(b_cnt[slot]):
-            if b_sender[slot, e] != k:
-                white += b_val[slot, e]
-                cnt += 1
-    inbox_white[k] = tot[T_WHITE] + white - own[k, O_WHITE] - own[k, O_BASE_WHITE]
-    inbox_n[k] = tot[T_N] + cnt - own[k, O_N] - own[k, O_BASE_N]
-    own[k, O_BASE_WHITE] = tot[T_WHITE] + white - own[k, O_WHITE]
-    own[k, O_BASE_N] = tot[T_N] + cnt - own[k, O_N]
-
-
-@njit(cache=True, _nrt=False)
 def deliveries_from_totals(n, ri, tot, own):
     """At the run's end (running totals): every robot received every other robot's messages."""
     if own.shape[0] > 0:
