@@ -18,7 +18,8 @@ import polars as pl
 from abm import validate
 from abm.world import patterns
 from abm.config import ControllerConfig
-from abm.engine import BatchResult, simulate
+from abm.engine import BatchInputs, BatchResult, simulate
+from abm.engine import batch_inputs as engine_batch_inputs
 from abm.store.results import result_tables
 from abm.world.scenario import Scenario
 from abm.versions import MODEL_VERSION
@@ -167,26 +168,51 @@ def check(cfg, controllers: Sequence[ControllerConfig] | None = None) -> None:
         validate.check_controller(c, cfg.robot, prefix="controller" if len(controllers) == 1 else f"controllers[{i}]")
 
 
-def check_placements(cfg, seeds: Sequence[int]) -> None:
-    """Draw every seed's initial poses now, so an impossible swarm fails before any run."""
+def check_placements(cfg, seeds: Sequence[int], keep_bytes: int = 0) -> np.ndarray:
+    """Draw every seed's initial poses now, so an impossible swarm fails before any run. Returns the poses of the
+    first seeds, float64 [k, 3, N] (x, y, heading of each robot), as many as fit in keep_bytes (0: none): a batch of
+    them is `simulate_config(..., poses=...)` (abm run draws each seed's poses once)."""
     from abm.world.scenario import initial_poses
 
     sc = Scenario.from_config(cfg)
-    for s in seeds:
-        initial_poses(sc, int(s))
+    n = sc.robot.n
+    kept = np.empty((min(len(seeds), max(0, int(keep_bytes)) // (3 * 8 * max(1, n))), 3, n))
+    for k, s in enumerate(seeds):
+        p = initial_poses(sc, int(s))
+        if k < len(kept):
+            kept[k] = p
+    return kept
+
+
+def batch_inputs(cfg, seeds: Sequence[int], controllers: Sequence[ControllerConfig] | None = None, *,
+                 poses: np.ndarray | None = None) -> BatchInputs:
+    """A batch's per-run inputs (abm.engine.batch_inputs: surfaces, start poses, keys, ...), for
+    `simulate_config(cfg, seeds, controllers, inputs=...)`; one strategy. poses: float64 [B, 3, N] of these seeds
+    (check_placements' kept ones), None: drawn here."""
+    seeds = [int(s) for s in seeds]
+    controllers = [cfg.controller] * len(seeds) if controllers is None else list(controllers)
+    split = None if poses is None else tuple(np.asarray(poses)[:, k, :] for k in range(3))
+    return engine_batch_inputs(Scenario.from_config(cfg), controllers, seeds, poses=split)
 
 
 def simulate_config(cfg, seeds: Sequence[int], controllers: Sequence[ControllerConfig] | None = None, *,
                     series_every_s: float | None = None, record_readings: bool = False,
-                    msg_capacity: int = 0, threads: int | None = None) -> BatchResult:
+                    msg_capacity: int = 0, threads: int | None = None,
+                    inputs: BatchInputs | None = None, on_start=None) -> BatchResult:
+    """Simulate one run per seed (abm.engine.simulate) of the validated config. inputs: `batch_inputs(cfg, seeds,
+    controllers)` made beforehand (abm run makes the next batch's while the kernel runs this one); on_start: called
+    just before the kernel call (abm.engine.simulate)."""
     seeds = [int(s) for s in seeds]
     controllers = [cfg.controller] * len(seeds) if controllers is None else list(controllers)
     check(cfg, controllers[:1] if len({id(c) for c in controllers}) == 1 else controllers)
-    sc = Scenario.from_config(cfg)
+    sc = Scenario.from_config(cfg) if inputs is None else inputs.scenario
+    if inputs is not None and sc != Scenario.from_config(cfg):
+        raise ValueError("simulate_config: inputs were made for another config")
     every = 0 if series_every_s is None else max(1, int(round(series_every_s / cfg.sim.dt_s)))
     # the engine scores each run against its own ground truth (abm.world.scenario.correct_decisions)
     return simulate(sc, controllers, seeds, series_every_steps=every, record_readings=record_readings,
-                    msg_capacity=msg_capacity, threads=cfg.sim.threads if threads is None else threads)
+                    msg_capacity=msg_capacity, threads=cfg.sim.threads if threads is None else threads, inputs=inputs,
+                    on_start=on_start)
 
 
 def warm(cfg, series_every_s: float | None = None) -> float:

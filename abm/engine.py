@@ -7,6 +7,7 @@ matter (tests/test_determinism.py).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numba
@@ -136,19 +137,32 @@ def _dims(sc: Scenario, controllers, series_every: int, dec_cap: int, msg_cap: i
     return d
 
 
-def simulate(scenario: Scenario, controllers: list[ControllerConfig] | ControllerConfig, seeds,
-             *, series_every_steps: int = 0, record_readings: bool = False, msg_capacity: int = 0,
-             threads: int | None = None, kernel: str | None = None, cell_min_robots: int | None = None,
-             queue_start: int | None = None) -> BatchResult:
-    """Run len(seeds) simulations; controllers is one config for all or one per seed.
+@dataclass
+class BatchInputs:
+    """What a batch's kernel call takes that is drawn per run (`batch_inputs`): surfaces, start poses, random keys,
+    parameters, truths and faults of runs `seeds` under one strategy. Plain arrays, made without the kernel:
+    `abm run` makes the next batch's on another thread while the kernel runs this one."""
 
-    kernel: "events" (each robot jumps to its next event) or "stepped" (every robot, every step);
-    the results are identical (tests/test_kernels.py). cell_min_robots: swarms at least this large find
-    their neighbours through a cell list (default kernel.CELL_MIN_ROBOTS; results do not depend on it).
-    """
-    kernel = scenario.sim.kernel if kernel is None else kernel
-    if kernel not in KERNELS:
-        raise ValueError(f"kernel={kernel!r}: one of {KERNELS}")
+    scenario: Scenario
+    controllers: list[ControllerConfig]
+    seeds: np.ndarray  # [B] int64
+    strategy: object  # abm.strategies.base.Strategy (one per kernel call)
+    white: np.ndarray  # [B, tiles^2] uint8
+    x0: np.ndarray  # [B, N]
+    y0: np.ndarray  # [B, N]
+    th0: np.ndarray  # [B, N]
+    keys: np.ndarray  # [B] uint64
+    ci: np.ndarray
+    cf: np.ndarray
+    pi: np.ndarray
+    pf: np.ndarray
+    correct: np.ndarray  # [B]
+    white_new: np.ndarray  # [B, tiles^2] (white itself without a change)
+    correct_new: np.ndarray  # [B]
+    faults: np.ndarray  # [B, N, N_FT]
+
+
+def _batch_args(scenario: Scenario, controllers, seeds) -> tuple[np.ndarray, list[ControllerConfig]]:
     seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
     b = seeds.shape[0]
     if isinstance(controllers, ControllerConfig):
@@ -156,22 +170,26 @@ def simulate(scenario: Scenario, controllers: list[ControllerConfig] | Controlle
     controllers = list(controllers)
     if len(controllers) != b:
         raise ValueError(f"{len(controllers)} controllers for {b} seeds")
-    kwargs = dict(series_every_steps=series_every_steps, record_readings=record_readings, msg_capacity=msg_capacity,
-                  threads=threads, kernel=kernel, cell_min_robots=cell_min_robots, queue_start=queue_start)
-    names = sorted({c.strategy for c in controllers})
-    if len(names) > 1:  # one strategy's hooks per kernel call: the batch in one part per strategy
-        parts = {name: [k for k, c in enumerate(controllers) if c.strategy == name] for name in names}
-        results = {name: simulate(scenario, [controllers[k] for k in idx], seeds[idx], **kwargs)
-                   for name, idx in parts.items()}
-        return _merged(results, parts, controllers, seeds)
-    strategy = strategies.get(names[0] if names else "chiu2023")
+    return seeds, controllers
+
+
+def batch_inputs(scenario: Scenario, controllers: list[ControllerConfig] | ControllerConfig, seeds,
+                 poses: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> BatchInputs:
+    """The per-run inputs of a batch whose controllers share one strategy. poses: (x0, y0, th0) [B, N] each, the
+    runs' `initial_poses` already drawn (abm.api.check_placements keeps them); None: drawn here."""
     sc = scenario
+    seeds, controllers = _batch_args(sc, controllers, seeds)
+    b = seeds.shape[0]
+    names = sorted({c.strategy for c in controllers})
+    if len(names) > 1:
+        raise ValueError(f"batch_inputs: one strategy per batch, got {names}")
+    strategy = strategies.get(names[0] if names else "chiu2023")
     n = sc.robot.n
     white = np.stack([tile_pattern(sc, int(s)) for s in seeds]) if b else np.zeros((0, sc.arena.tiles**2), np.uint8)
-    poses = [initial_poses(sc, int(s)) for s in seeds]
-    x0 = np.array([p[0] for p in poses]).reshape(b, n)
-    y0 = np.array([p[1] for p in poses]).reshape(b, n)
-    th0 = np.array([p[2] for p in poses]).reshape(b, n)
+    if poses is None:
+        drawn = [initial_poses(sc, int(s)) for s in seeds]
+        poses = tuple(np.array([p[k] for p in drawn]).reshape(b, n) for k in range(3))
+    x0, y0, th0 = (np.asarray(p, dtype=np.float64).reshape(b, n) for p in poses)
     keys = np.array([run_key(int(s)) for s in seeds], dtype=np.uint64)
     ci, cf = controller_arrays(controllers, sc.sim.dt_s)
     pi, pf = strategy_arrays(strategy, controllers, sc.sim.dt_s)
@@ -186,6 +204,50 @@ def simulate(scenario: Scenario, controllers: list[ControllerConfig] | Controlle
         faults = np.stack([fault_arrays(sc, int(s)) for s in seeds]) if b else np.zeros((0, n, K.N_FT), np.int64)
     else:
         faults = np.zeros((b, n, K.N_FT), np.int64)
+    return BatchInputs(sc, controllers, seeds, strategy, white, x0, y0, th0, keys, ci, cf, pi, pf, correct,
+                       white_new, correct_new, faults)
+
+
+def simulate(scenario: Scenario, controllers: list[ControllerConfig] | ControllerConfig, seeds,
+             *, series_every_steps: int = 0, record_readings: bool = False, msg_capacity: int = 0,
+             threads: int | None = None, kernel: str | None = None, cell_min_robots: int | None = None,
+             queue_start: int | None = None, inputs: BatchInputs | None = None,
+             on_start: Callable[[], None] | None = None) -> BatchResult:
+    """Run len(seeds) simulations; controllers is one config for all or one per seed.
+
+    kernel: "events" (each robot jumps to its next event) or "stepped" (every robot, every step);
+    the results are identical (tests/test_kernels.py). cell_min_robots: swarms at least this large find
+    their neighbours through a cell list (default kernel.CELL_MIN_ROBOTS; results do not depend on it).
+    inputs: `batch_inputs(scenario, controllers, seeds)` made beforehand (one strategy), else made here.
+    on_start: called once, when the arrays are ready, just before the kernel call (abm run hands its other threads
+    their work there: their Python then runs while the kernel has released the GIL, not before it starts).
+    """
+    kernel = scenario.sim.kernel if kernel is None else kernel
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel={kernel!r}: one of {KERNELS}")
+    seeds, controllers = _batch_args(scenario, controllers, seeds)
+    b = seeds.shape[0]
+    kwargs = dict(series_every_steps=series_every_steps, record_readings=record_readings, msg_capacity=msg_capacity,
+                  threads=threads, kernel=kernel, cell_min_robots=cell_min_robots, queue_start=queue_start)
+    names = sorted({c.strategy for c in controllers})
+    if inputs is not None:
+        if (inputs.scenario is not scenario and inputs.scenario != scenario) or not np.array_equal(inputs.seeds, seeds) \
+                or any(a is not c and a != c for a, c in zip(inputs.controllers, controllers)):
+            raise ValueError("simulate: inputs were made for another scenario, seeds or controllers")
+    elif len(names) > 1:  # one strategy's hooks per kernel call: the batch in one part per strategy
+        parts = {name: [k for k, c in enumerate(controllers) if c.strategy == name] for name in names}
+        results = {name: simulate(scenario, [controllers[k] for k in idx], seeds[idx], **kwargs,
+                                  on_start=on_start if j == 0 else None)
+                   for j, (name, idx) in enumerate(parts.items())}
+        return _merged(results, parts, controllers, seeds)
+    else:
+        inputs = batch_inputs(scenario, controllers, seeds)
+    sc = scenario
+    n = sc.robot.n
+    strategy = inputs.strategy
+    white, x0, y0, th0, keys = inputs.white, inputs.x0, inputs.y0, inputs.th0, inputs.keys
+    ci, cf, pi, pf = inputs.ci, inputs.cf, inputs.pi, inputs.pf
+    correct, white_new, correct_new, faults = inputs.correct, inputs.white_new, inputs.correct_new, inputs.faults
     phys = sc.phys()
     layout = sc.layout()
     every = int(series_every_steps)
@@ -215,6 +277,9 @@ def simulate(scenario: Scenario, controllers: list[ControllerConfig] | Controlle
             # the event kernel; message logs (and the rare batch it does not take) on the stepped kernel's
             # synchronous event mode (dims[D_EVENTS]): a default run compiles the event kernel only
             batch = KA.simulate_batch if kernel == "events" and KA.runs_here(dims) else K.simulate_batch
+            if on_start is not None:
+                on_start()
+                on_start = None
             batch(white, x0, y0, th0, keys, ci, cf, phys, dims, layout, correct, out_ri, out_rf,
                              dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec, ser_cov, ser_read,
                              msg_log, msg_count, covered, kernel_hooks(strategy.hooks), pi, pf, faults,

@@ -67,3 +67,26 @@ def test_run_ids_are_stable_and_distinct():
     assert a == api.run_id(make_cfg(sim={"batch_size": 7, "threads": 1}), cfg.controller, 3)
     t = pl.DataFrame(api.run_batch(cfg, [3])["runs"])
     assert t["run_id"][0] == a
+
+
+def test_inputs_made_beforehand_give_the_same_runs():
+    """A batch's inputs made ahead (api.batch_inputs; abm run makes them while the batch before runs), with start
+    poses kept from the placement check, give the runs simulate_config makes on its own; inputs of other seeds are
+    refused."""
+    import pytest
+
+    cfg = make_cfg(duration_s=200.0)
+    seeds = [3, 4, 5]
+    alone = api.simulate_config(cfg, seeds)
+    poses = api.check_placements(cfg, seeds, keep_bytes=1 << 20)
+    assert poses.shape == (3, 3, cfg.robot.n)
+    started = []
+    for kept in (None, poses):
+        res = api.simulate_config(cfg, seeds, inputs=api.batch_inputs(cfg, seeds, poses=kept),
+                                  on_start=lambda: started.append(1))
+        for name in ("white", "init_pose", "robot_int", "robot_float", "dec_step", "dec_val", "robot_fitness"):
+            np.testing.assert_array_equal(getattr(res, name), getattr(alone, name), err_msg=name)
+    assert started == [1, 1]
+    assert api.check_placements(cfg, seeds).shape == (0, 3, cfg.robot.n)  # none kept by default
+    with pytest.raises(ValueError, match="inputs were made for another"):
+        api.simulate_config(cfg, [3, 4, 6], inputs=api.batch_inputs(cfg, seeds))
