@@ -131,3 +131,64 @@ def test_run_gathers_batches_into_fewer_larger_stored_batches(tmp_path, capsys, 
     line = one_line(err)
     assert code == 2 and "store.write_runs" in line and "0" in line
     assert not (tmp_path / "other").exists()
+
+
+def _count_calls(monkeypatch, module, name: str, seen: list) -> None:
+    fn = getattr(module, name)
+
+    def counted(*args, **kw):
+        seen.append(args)
+        return fn(*args, **kw)
+
+    monkeypatch.setattr(module, name, counted)
+
+
+def _stored(root) -> dict:
+    return {t: store.scan(root, t).collect().drop("wall_s", strict=False).sort("run_id", maintain_order=True)
+            for t in ("runs", "robots", "decisions")}
+
+
+def test_run_draws_each_seeds_start_poses_once(tmp_path, capsys, monkeypatch):
+    """`abm run` checks every seed's placement before anything runs and its batches reuse the poses it drew (only
+    the warm-up's two-step run draws the first seed's again); a batch past the poses it keeps (run.KEEP_POSES_BYTES)
+    draws its own, with the same results."""
+    from collections import Counter
+
+    from abm import engine
+    from abm.commands import run as run_verb
+    from abm.world import scenario
+
+    monkeypatch.chdir(tmp_path)
+    drawn: list = []
+    for module in (scenario, engine):  # check_placements imports it from scenario, the engine holds its own name
+        _count_calls(monkeypatch, module, "initial_poses", drawn)
+    args = ["n_seeds=7", "seed=20", "sim.batch_size=2", "sim.duration_s=20", "progress=false"]
+    code, _, err = abm_here(capsys, "run", f"store.root={tmp_path / 'a'}", *args)
+    assert code == 0, err
+    assert Counter(int(a[1]) for a in drawn) == Counter(range(20, 27)) + Counter([20])
+    drawn.clear()
+    monkeypatch.setattr(run_verb, "KEEP_POSES_BYTES", 3 * (3 * 8 * 4))  # the first 3 seeds' poses (4 robots)
+    code, _, err = abm_here(capsys, "run", f"store.root={tmp_path / 'b'}", *args)
+    assert code == 0, err
+    # the batch of seeds 22 and 23 holds a kept pose and one not kept: it draws both
+    assert Counter(int(a[1]) for a in drawn) == Counter(range(20, 27)) + Counter([20]) + Counter(range(22, 27))
+    a, b = _stored(tmp_path / "a"), _stored(tmp_path / "b")
+    for t in a:
+        assert a[t].height > 0 and a[t].equals(b[t]), t
+
+
+def test_run_of_a_later_unplaceable_seed_fails_before_anything_runs(tmp_path, capsys, monkeypatch):
+    """20 robots with one placement draw each: seeds 3 and 4 place, seed 5 does not. In batches of one run the
+    third batch's seed still fails the command before any kernel call: one line naming it, nothing written."""
+    from abm.kernels import events, stepped
+
+    monkeypatch.chdir(tmp_path)
+    calls: list = []
+    for module in (events, stepped):
+        _count_calls(monkeypatch, module, "simulate_batch", calls)
+    root = tmp_path / "store"
+    code, _, err = abm_here(capsys, "run", f"store.root={root}", "seed=3", "n_seeds=3", "sim.batch_size=1",
+                            "robot.n=20", "robot.max_placement_draws=1", "sim.duration_s=10", "progress=false")
+    line = one_line(err)
+    assert code == 2 and line.startswith("abm run: error: robot.n=20") and "(seed 5)" in line, err
+    assert calls == [] and not root.exists()
