@@ -65,8 +65,9 @@ def run(cfg: RunConfig) -> dict:
         return api.batch_inputs(cfg, chunk, poses=poses[i:i + bs] if i + len(chunk) <= len(poses) else None)
 
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="abm-run-inputs") as inputs:
-        nxt = inputs.submit(inputs_of, 0) if len(seeds) else None  # the first batch's made while the kernel loads
         api.warm(cfg, cfg.record.series_every_s)  # the kernel compiled or loaded first: runs/s counts simulation
+        # (the first batch's inputs after it: loading the kernel holds the GIL, the two would only take turns)
+        nxt = inputs.submit(inputs_of, 0) if len(seeds) else None
         summary, wall, again = _batches(cfg, seeds, bs, inputs, inputs_of, nxt)
     print(format_summary(summary, wall))
     print(f"store: {cfg.store.root} (campaign={cfg.campaign})"
@@ -123,6 +124,8 @@ def _batches(cfg: RunConfig, seeds: range, bs: int, inputs: ThreadPoolExecutor, 
             nxt = inputs.submit(inputs_of, i + bs) if i + bs < len(seeds) else None
             if done is not None:
                 pending.append(writer.submit(store_batch, *done, False))
+            elif i == 0:
+                writer.submit(store.load_writer)
 
         for i in range(0, len(seeds), bs):
             chunk = seeds[i:i + bs]

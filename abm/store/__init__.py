@@ -634,6 +634,13 @@ class Written:
     skipped_runs: int
 
 
+def load_writer() -> None:
+    """Import what a process's first write imports on first use: pyarrow.compute, which Table.cast loads (0.12 s).
+    abm run calls it on its writer thread while the first batch runs, not after the last one (its only write when
+    n_seeds <= store.write_runs)."""
+    import pyarrow.compute  # noqa: F401
+
+
 def write_tables(root: str | os.PathLike, campaign: str, tables: dict[str, pl.DataFrame],
                  skip_stored: bool = True) -> Written:
     """Write the tables of one batch as parts of one batch id; `runs` is renamed in last, so a run
