@@ -11,7 +11,7 @@ defaults:
   - override hydra/job_logging: stdout
 
 # whole-command overhead: `abm run n_seeds=<command_overhead_runs>` of duration_s runs, timed as a
-# subprocess, vs its kernel calls in-process (target <= 1.2x); quick: command_overhead_runs=128
+# subprocess, vs its kernel calls in-process (target <= 1.05x, issue 30); quick: command_overhead_runs=128
 command_overhead: true
 command_overhead_runs: 1024
 command_overhead_repeat: 1

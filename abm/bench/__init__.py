@@ -23,7 +23,7 @@ from abm import api
 from abm.kernels import stepped as K
 from abm.bench.swarm import bench_swarm_sizes, format_swarm_table, swarm_scenario  # noqa: F401
 from abm.config import BenchConfig, ControllerConfig, RunConfig
-from abm.engine import simulate
+from abm.engine import batch_inputs, simulate
 from abm.world.scenario import Scenario
 
 PRESETS = {
@@ -114,7 +114,8 @@ def bench_command_overhead(duration_s: float, n_runs: int, repeat: int = 1) -> d
     """`abm run n_seeds=<n_runs>` of canonical runs (the default `abm run` config, `duration_s` each) as
     a user runs it, a fresh process timed from outside (start-up, config, checks, kernel, tables, store
     writes, summary), against the kernel calls of the same batches (abm.engine.simulate, sim.batch_size
-    runs each, all threads) in this process with the numba cache loaded; best of `repeat` each, in turns."""
+    runs each, all threads, their inputs made beforehand as abm run makes them: abm.engine.batch_inputs) in this
+    process with the numba cache loaded; best of `repeat` each, in turns."""
     import tempfile
 
     cfg = RunConfig(progress=False)
@@ -127,8 +128,9 @@ def bench_command_overhead(duration_s: float, n_runs: int, repeat: int = 1) -> d
     def kernel_calls() -> float:
         total = 0.0
         for i in range(0, n_runs, bs):
+            inputs = batch_inputs(sc, cfg.controller, seeds[i:i + bs])  # (abm run: made while the batch before runs)
             t0 = time.perf_counter()
-            simulate(sc, cfg.controller, seeds[i:i + bs])
+            simulate(sc, cfg.controller, seeds[i:i + bs], inputs=inputs)
             total += time.perf_counter() - t0
         return total
 
