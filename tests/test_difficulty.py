@@ -208,10 +208,11 @@ def test_study_cells_correlations_and_intervals_by_hand(tmp_path):
 def campaign(tmp_path_factory):
     """`abm evaluate grid=difficulty` of a small campaign, in this process."""
     tmp = tmp_path_factory.mktemp("difficulty")
-    # three of the preset's six groups (a baseline and its optimized group among them): the figures, most of the
-    # time here, are drawn per group; the preset itself is test_the_difficulty_grid_composes's
+    # two of the preset's six groups, a baseline and its optimized group: the figures, most of the time here, are
+    # drawn per group and feedback mode (one mode: half the panels); the preset itself is
+    # test_the_difficulty_grid_composes's, both modes in one study test_study_cells_correlations_and_intervals_by_hand's
     args = ["evaluate", "grid=difficulty", "n_seeds=2", "sim.duration_s=30", "grid.fill_ratios=[0.48,0.60]",
-            "grid.groups=[u-/empirical,u+/empirical,u+/optimized_u_plus]",
+            "grid.groups=[u+/empirical,u+/optimized_u_plus]",
             f"store.root={tmp / 'store'}", f"out_dir={tmp / 'eval'}", "progress=false", "n_boot=100"]
     with contextlib.chdir(tmp):
         code, out, err = abm_here(None, *args)
@@ -221,7 +222,7 @@ def campaign(tmp_path_factory):
 
 def test_evaluate_grid_difficulty_writes_the_study(campaign):
     tmp, out = campaign
-    assert "campaign 'difficulty': 60 runs in the grid" in out and "Best predictor of the error rate" in out
+    assert "campaign 'difficulty': 40 runs in the grid" in out and "Best predictor of the error rate" in out
     folder = tmp / "eval" / "difficulty"
     names = {p.name for p in folder.iterdir()}
     assert {"summary.md", "difficulty.md", "difficulty_cells.parquet", "difficulty_pooled.parquet",
@@ -229,32 +230,50 @@ def test_evaluate_grid_difficulty_writes_the_study(campaign):
             "surface_gallery.png", "figure4_fitness.png"} <= names
     assert "figure5_belief.png" not in names  # no series in the difficulty grid
     cells = pl.read_parquet(folder / "difficulty_cells.parquet")
-    assert cells.height == 3 * 5 * 2 and set(cells["surface"]) == {
+    assert cells.height == 2 * 5 * 2 and set(cells["surface"]) == {
         "random", "blocks:side=2", "blocks:side=4", "blocks:side=8", "stripes:width=4,orientation=vertical"}
     # clustering grows with the patch side, as stored per run
     moran = dict(cells.group_by("surface").agg(pl.col("moran_i").mean()).iter_rows())
     assert moran["random"] < moran["blocks:side=2"] < moran["blocks:side=4"] < moran["blocks:side=8"]
     runs = store.scan(tmp / "store", "runs", "difficulty").collect()
-    assert runs.height == 60 and runs["moran_i"].null_count() == 0
+    assert runs.height == 40 and runs["moran_i"].null_count() == 0
 
 
-def _execute(store_root, campaign_name, monkeypatch):
-    monkeypatch.setenv("ABM_STORE", str(store_root))
-    monkeypatch.setenv("ABM_CAMPAIGN", campaign_name)
-    monkeypatch.setenv("ABM_N_BOOT", "100")
+@pytest.fixture(scope="module")
+def notebook(campaign):
+    """notebooks/difficulty.ipynb executed on the campaign; then, in the same kernel (its start and imports paid
+    once), the notebook's own first two code cells again with ABM_CAMPAIGN naming a campaign without runs:
+    (the executed notebook, the CellExecutionError of that second pass or None)."""
+    tmp, _ = campaign
     nb = nbformat.read(NOTEBOOK, as_version=4)
-    NotebookClient(nb, timeout=300, kernel_name="python3",
-                   resources={"metadata": {"path": str(NOTEBOOK.parent)}}).execute()
-    return nb
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    again = [nbformat.v4.new_code_cell("import os\nos.environ['ABM_CAMPAIGN'] = 'nothing_here'")]
+    again += [nbformat.v4.new_code_cell(c.source) for c in code[:2]]
+    error = None
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("ABM_STORE", str(tmp / "store"))
+        mp.setenv("ABM_CAMPAIGN", "difficulty")
+        mp.setenv("ABM_N_BOOT", "100")
+        client = NotebookClient(nb, timeout=300, kernel_name="python3",
+                                resources={"metadata": {"path": str(NOTEBOOK.parent)}})
+        with client.setup_kernel():
+            for index, cell in enumerate(nb.cells):
+                client.execute_cell(cell, index)
+            client.nb = nbformat.v4.new_notebook(cells=again)
+            try:
+                for index, cell in enumerate(again):
+                    client.execute_cell(cell, index)
+            except CellExecutionError as e:
+                error = e
+    return nb, again, error
 
 
 def _outputs(nb, kind):
     return [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if kind in o.get("data", {})]
 
 
-def test_notebook_shows_the_study(campaign, monkeypatch):
-    tmp, _ = campaign
-    nb = _execute(tmp / "store", "difficulty", monkeypatch)
+def test_notebook_shows_the_study(notebook):
+    nb, _, _ = notebook
     assert "campaign difficulty" in nb.cells[1].outputs[0]["text"]
     tables = [o["data"]["text/markdown"] for o in _outputs(nb, "text/markdown")]
     assert any("| blocks:side=8 | 0.60 |" in t for t in tables)
@@ -265,7 +284,8 @@ def test_notebook_shows_the_study(campaign, monkeypatch):
     assert any("best predictor of the error rate" in t for t in text)
 
 
-def test_notebook_fails_loudly_on_an_empty_campaign(campaign, monkeypatch):
-    tmp, _ = campaign
-    with pytest.raises(CellExecutionError, match="has no runs"):
-        _execute(tmp / "store", "nothing_here", monkeypatch)
+def test_notebook_fails_loudly_on_an_empty_campaign(notebook):
+    _, again, error = notebook
+    assert "campaign nothing_here" in again[1].outputs[0]["text"]  # the notebook's cell read the new campaign
+    assert error is not None and "has no runs" in str(error)
+    assert again[2].outputs[-1]["output_type"] == "error" and again[2].outputs[-1]["ename"] == "ValueError"
