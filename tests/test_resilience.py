@@ -20,7 +20,7 @@ from scipy.stats import binomtest
 from abm import api, cli, hydra_conf, store, strategies
 from abm.commands import evaluate as ev
 from abm.errors import ConfigError
-from abm.studies import resilience_figures, strategy_study
+from abm.studies import figures, resilience_figures, strategy_study
 from conftest import abm_here, execute_notebook
 
 NOTEBOOK = Path(__file__).resolve().parent.parent / "notebooks" / "resilience.ipynb"
@@ -263,13 +263,19 @@ def test_the_figures_are_written(campaign):
     assert sorted(only_byzantine) == ["resilience_byzantine_consensus", "resilience_byzantine_exit"]
 
 
-def test_a_second_evaluate_runs_nothing(campaign, capsys):
+def test_a_second_evaluate_runs_nothing(campaign, capsys, monkeypatch):
     tmp, args, _ = campaign
     root = tmp / "store"
     before = sorted(p.name for p in root.rglob("*.parquet"))
     table = pl.read_parquet(tmp / "out" / "resilience" / "resilience.parquet")
+    # the report's tables are written again (and compared below); its figures, nearly all of the time here and
+    # drawn from the same store, are the first evaluate's (test_the_figures_are_written)
+    drawn = []
+    for module in (figures, resilience_figures):
+        monkeypatch.setattr(module, "save_figures", lambda *a, _m=module.__name__, **k: drawn.append(_m) or {})
     with contextlib.chdir(tmp):
         cli.main(["abm", "evaluate", *args])
+    assert drawn == [figures.__name__, resilience_figures.__name__]  # the report ran up to its figures
     assert "96 already stored, 0 to run" in capsys.readouterr().out
     assert sorted(p.name for p in root.rglob("*.parquet")) == before
     assert pl.read_parquet(tmp / "out" / "resilience" / "resilience.parquet").equals(table)  # reproducible
