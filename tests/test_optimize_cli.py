@@ -30,6 +30,18 @@ CHEAP = ["objective.name=sphere", "objective.noise_sd=0.2", "executor=inline", "
 _abm = optimize_here  # `abm optimize` in this process (conftest)
 
 
+@pytest.fixture
+def no_figure3():
+    """Figure 3 not drawn (over a second of matplotlib per run; drawn and checked by
+    test_optimize_writes_history_validation_and_figure): the folders of the runs that reached it."""
+    from abm.pso import figure
+
+    reached = []
+    with pytest.MonkeyPatch.context() as mp:  # its own: a test's monkeypatch.undo() leaves it in place
+        mp.setattr(figure, "figure3", lambda root, campaign, opt_id, out, **kw: reached.append(Path(out).parent) or Path(out))
+        yield reached
+
+
 def _paths(tmp_path, name="run"):
     return tmp_path / name, tmp_path / "store"
 
@@ -101,7 +113,7 @@ def _cli_args(run, root, iters):
             "pso.n_evals=3", f"pso.n_iterations={iters}", "seed=5", f"store.root={root}", "campaign=k"], run
 
 
-def test_sigkill_then_resume_reaches_the_uninterrupted_final_state(tmp_path, capsys, monkeypatch):
+def test_sigkill_then_resume_reaches_the_uninterrupted_final_state(tmp_path, capsys, monkeypatch, no_figure3):
     """The killed optimization is a real process; the uninterrupted reference and the resume run in this
     process (what they store and print)."""
     iters = 25
@@ -137,6 +149,7 @@ def test_sigkill_then_resume_reaches_the_uninterrupted_final_state(tmp_path, cap
     a, b = checkpoint.load(ref), checkpoint.load(killed)
     assert core.states_equal(a.state, b.state)
     assert a.config_hash == b.config_hash and b.state.iteration == iters
+    assert no_figure3 == [ref, killed]
 
     # the store holds every iteration exactly once, equal to the uninterrupted run's rows
     def rows(opt_id, table):
@@ -154,7 +167,7 @@ class Crash(Exception):
 
 
 @pytest.mark.parametrize("point", ["after_checkpoint", "after_history"])
-def test_a_crash_at_either_point_resumes_without_gaps_or_duplicates(tmp_path, capsys, monkeypatch, point):
+def test_a_crash_at_either_point_resumes_without_gaps_or_duplicates(tmp_path, capsys, monkeypatch, point, no_figure3):
     import abm.commands.optimize as opt
 
     root = tmp_path / "store"
@@ -186,6 +199,7 @@ def test_a_crash_at_either_point_resumes_without_gaps_or_duplicates(tmp_path, ca
     monkeypatch.undo()
     code, out, err = _abm(capsys, *base, f"resume={tmp_path / 'run'}")
     assert code == 0 and "resumed at iteration 3" in out, err
+    assert no_figure3 == [tmp_path / "ref", tmp_path / "run"]  # not the crashed run
     for table in ("pso", "pso_evals", "validation"):
         df = store.scan(root, table).collect().drop("campaign")
         ref, run = (df.filter(pl.col("optimization_id") == i).drop("optimization_id") for i in ("ref", "run"))
@@ -218,7 +232,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, override, key):
     assert not run.exists() and not root.exists()  # nothing written
 
 
-def test_bad_resume_folders_leave_the_checkpoint_untouched(tmp_path, capsys):
+def test_bad_resume_folders_leave_the_checkpoint_untouched(tmp_path, capsys, no_figure3):
     run, root = _paths(tmp_path)
     base = [*CHEAP, "pso.n_particles=3", "pso.n_evals=2", "pso.n_iterations=2", f"store.root={root}"]
     assert _abm(capsys, *base, f"out_dir={run}")[0] == 0
@@ -239,9 +253,10 @@ def test_bad_resume_folders_leave_the_checkpoint_untouched(tmp_path, capsys):
     assert "already holds a checkpoint" in line
     assert checkpoint.path(run).read_bytes() == saved
     assert checkpoint.path(run).stat().st_mtime_ns == mtime
+    assert no_figure3 == [run]  # only the first run got that far
 
 
-def test_bare_resume_adopts_the_checkpoint_config(tmp_path, capsys):
+def test_bare_resume_adopts_the_checkpoint_config(tmp_path, capsys, no_figure3):
     run, root = _paths(tmp_path)
     ref = tmp_path / "ref"
     base = [*CHEAP, "pso.n_particles=3", "pso.n_evals=2", "pso.n_iterations=4", "seed=3", f"store.root={root}"]
@@ -260,9 +275,10 @@ def test_bare_resume_adopts_the_checkpoint_config(tmp_path, capsys):
     assert code == 0, err
     assert "resumed at iteration 2" in out
     assert core.states_equal(checkpoint.load(run).state, checkpoint.load(ref).state)
+    assert no_figure3 == [ref, run]
 
 
-def test_tiny_optimization_on_the_simulator(tmp_path, capsys):
+def test_tiny_optimization_on_the_simulator(tmp_path, capsys, no_figure3):
     run, root = _paths(tmp_path)
     code, out, err = _abm(capsys, "pso.n_particles=3", "pso.n_evals=2", "pso.n_iterations=2", "sim.duration_s=60",
                           "pso.n_validation_seeds=2", "pso.n_validate_candidates=1", "executor.workers=2",
@@ -272,7 +288,7 @@ def test_tiny_optimization_on_the_simulator(tmp_path, capsys):
     assert evals.height == (3 + 6) * 2
     fit = evals["fitness"].to_numpy()
     assert np.all((fit >= 0) & (fit <= 16000))  # 4 robots x penalty 4000 at worst
-    assert "reduction of the median" in out
+    assert "reduction of the median" in out and no_figure3 == [run]
     # one (particle, seed) scored again in this process, from the checkpoint's config, matches the
     # value the 2-worker pool stored
     from omegaconf import OmegaConf
