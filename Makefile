@@ -16,8 +16,7 @@ $(BIN)/.installed: pyproject.toml
 # the test workers then load them instead of each compiling both
 $(BIN)/.tested: $(BIN)/.installed examples/strategy_plugin/pyproject.toml
 	$(BIN)/python tests/warm_kernels.py events & e=$$!; $(BIN)/python tests/warm_kernels.py stepped & s=$$!; \
-	$(BIN)/python -m pip install -q --no-compile -e '.[test]' && \
-	$(BIN)/python -m pip install -q --no-compile --no-deps -e examples/strategy_plugin && \
+	$(BIN)/python -m pip install -q --no-compile -e '.[test]' -e examples/strategy_plugin && \
 	$(BIN)/python -m compileall -qq -j 0 $(VENV)/lib abm examples/strategy_plugin; rc=$$?; \
 	wait $$e || rc=1; wait $$s || rc=1; exit $$rc
 	touch $@
@@ -30,8 +29,9 @@ $(BIN)/.notebook: $(BIN)/.tested
 run: $(BIN)/.installed
 	env -u PYTHONDONTWRITEBYTECODE $(BIN)/abm run n_seeds=16 sim.duration_s=900
 
+# one test worker more than the cores: many tests wait on processes they start (2 cores: 214 s against 228 s)
 test: $(BIN)/.tested
-	$(BIN)/python -m pytest -q -x -n auto --dist loadfile tests examples/strategy_plugin/tests
+	$(BIN)/python -m pytest -q -x -n $$(( $$(nproc) + 1 )) --dist loadfile tests examples/strategy_plugin/tests
 
 bench: $(BIN)/.installed
 	$(BIN)/abm bench
