@@ -87,19 +87,13 @@ def probe_source(src: str) -> str:
             out.append(l); out.append(lead + "    _cat = 7"); continue
         if state == "run" and s.startswith("k, n_exit = wall_trivial_steps("):
             out.append(lead + "_w0 = _tsc()")
-            out.append(l)
-            wlead = lead
-            state = "wts"
-            continue
-        if state == "wts":
-            out.append(l)
-            if s.endswith(")") and "can_skip, cont_from)" in s:
-                out.append(wlead + "_wd = _tsc() - _w0; _acc[19] += _wd; _cnt[19] += 1")
-                out.append(wlead + "_wall = min(min(xs[j], ys[j]), min(size_m - xs[j], size_m - ys[j])) - 1e-9")
-                out.append(wlead + "_wc = 20 if (can_skip and _wall >= clear_m + (step_m * k_in if moving else 0.0)) else (21 if blocked else (22 if moving else 23))")
-                out.append(wlead + "_acc[_wc] += _wd; _cnt[_wc] += 1")
-                state = "run"
-            continue
+            tail = [lead + t for t in (
+                "_wd = _tsc() - _w0; _acc[19] += _wd; _cnt[19] += 1",
+                "_wall = min(min(xs[j], ys[j]), min(size_m - xs[j], size_m - ys[j])) - 1e-9",
+                "_wc = 20 if (can_skip and _wall >= clear_m + (step_m * k_in if moving else 0.0)) else (21 if blocked "
+                "else (22 if moving else 23))",
+                "_acc[_wc] += _wd; _cnt[_wc] += 1")]
+            state = "call"
         if state == "run" and s.startswith("break") and ind(l) == 16 and "sent all it may send" in s:
             out.append(lead + "_cat = 9"); out.append(l); continue
         if state == "run" and s.startswith("break") and ind(l) == 20 and "sends deliverable by t" in s:
@@ -111,20 +105,18 @@ def probe_source(src: str) -> str:
         if state == "run" and s == "ri[j, R_STEPPED] += 1" and ind(l) == 12:
             out.append(l); out.append(lead + "_cat = 11 + (0 if st == RW else 1 if st == CA else 2 if st == PAUSE else 3 if st == OBS else 4 if st == SEND else 5 if st == PULL else 6)"); continue
         if state == "run" and s.startswith("act = ca_transition("):
-            out.append(lead + "_c0 = _tsc()"); out.append(l); state = "cat"; clead = lead; continue
-        if state == "cat":
-            out.append(l)
-            if s.endswith(")"):
-                out.append(clead + "_acc[24] += _tsc() - _c0; _cnt[24] += 1"); state = "run"
-            continue
-        if state == "run" and (s.startswith("if totals:") and ind(l) == 16):
+            out.append(lead + "_c0 = _tsc()")
+            tail, state = [lead + "_acc[24] += _tsc() - _c0; _cnt[24] += 1"], "call"
+        if state == "run" and s.startswith("if totals:") and ind(l) == 16:
             out.append(lead + "_p0 = _tsc()"); out.append(l); continue
         if state == "run" and s.startswith("fsm[j] = rule.pull("):
-            out.append(lead + "_p1 = _tsc(); _acc[25] += _p1 - _p0; _cnt[25] += 1"); out.append(l); state = "pull"; plead = lead; continue
-        if state == "pull":
+            out.append(lead + "_p1 = _tsc(); _acc[25] += _p1 - _p0; _cnt[25] += 1")
+            tail, state = [lead + "_acc[26] += _tsc() - _p1; _cnt[26] += 1"], "call"
+        if state == "call":  # a timed call, up to its last line (the one that ends with its closing parenthesis)
             out.append(l)
             if s.endswith(")"):
-                out.append(plead + "_acc[26] += _tsc() - _p1; _cnt[26] += 1"); state = "run"
+                out.extend(tail)
+                state = "run"
             continue
         if s.startswith("out_covered[b] = simulate_run_async("):
             l = l.replace("simulate_run_async(", "simulate_run_async(PROF_ACC, PROF_CNT, ")
