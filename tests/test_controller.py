@@ -70,3 +70,26 @@ def test_every_compiled_module_keys_the_cache():
     pkg = Path(numba_cache.__file__).parent.parent  # the abm package
     compiled = {str(p.relative_to(pkg)) for p in pkg.rglob("*.py") if "@njit" in p.read_text()}
     assert compiled <= set(numba_cache.KERNEL_MODULES)
+
+
+def test_berry_esseen_bracket_agrees_with_scipy_and_decides_near_the_threshold():
+    # the bracket's verdicts against scipy's p on posteriors whose mean lies near theta (where the sub-Gaussian
+    # screen hands over): never wrong, and it settles most of them (what keeps the continued fraction rare)
+    gen = np.random.default_rng(7)
+    settled = asked = 0
+    for theta in (0.5, 0.3, 0.7):
+        for p_c in (0.95, 0.9, 0.99):
+            n = np.exp(gen.uniform(np.log(120), np.log(60000), 700)).astype(np.int64)
+            z = gen.uniform(-3.5, 3.5, n.size)
+            a = np.clip(np.round(n * theta + z * np.sqrt(n * theta * (1 - theta))), 1, n - 1)
+            for ai, bi in zip(a.astype(float), (n - a).astype(float)):
+                p = betainc(ai, bi, theta)
+                black, white = C.berry_esseen_sides(ai, bi, theta, p_c)
+                assert black == -1 or (black == 1) == (p > p_c)
+                assert white == -1 or (white == 1) == (1 - p > p_c)
+                asked += 1
+                settled += black != -1 and white != -1
+    assert settled > 0.8 * asked
+    # outside its domain it says nothing: a fractional posterior, a short one, theta at an end
+    for args in ((120.5, 200.0, 0.5), (40.0, 50.0, 0.5), (300.0, 300.0, 1.0), (0.0, 500.0, 0.5)):
+        assert C.berry_esseen_sides(*args, 0.95) == (-1, -1)

@@ -12,7 +12,12 @@ Credibility (`credible_change`): a PULL needs only whether p = I_theta(a, b) exc
 below 1 - p_c, and only on the side that would change the robot's decision. Beta(a, b) is
 sub-Gaussian with variance proxy <= 1/(4 (a + b + 1)) (Marchal & Arbel 2017), so the tail beyond
 theta on the far side from the mean mu is <= exp(-2 (a + b) (mu - theta)^2) (we use a + b, a weaker
-bound); where that bound settles every side in question, the continued fraction is skipped.
+bound); where that bound settles every side in question, the continued fraction is skipped. Where it does
+not (about one PULL in eleven of a canonical run, most of them with a + b in the thousands, where the continued
+fraction takes ~500 ns), a Berry-Esseen bracket usually does (`berry_esseen_sides`): for whole a, b >= 1,
+I_theta(a, b) = P(S >= a) with S ~ Binomial(a + b - 1, theta), and the normal approximation of that tail is
+within 0.4748 rho / (sigma^3 sqrt(n)) of it (Shevtsova 2011, i.i.d. summands); the continued fraction is left
+for the brackets that hold p_c or 1 - p_c.
 
 The sensor queries take the other bodies as (xs, ys, n_bodies) and are built with `_nrt=False`
 (no reference counting on their arrays: see abm.kernels.stepped).
@@ -82,11 +87,56 @@ def credible_change(a, b, theta, p_c, decision):
             return near
         if (not want_near or near_certain) and (not want_far or far_impossible):
             return SIDE_NONE
+    if_black = SIDE_BLACK if want_black else SIDE_NONE  # the answer where p > p_c
+    if_white = SIDE_WHITE if want_white else SIDE_NONE  # where not, and 1 - p > p_c
+    black, white = berry_esseen_sides(a, b, theta, p_c)
+    if black == 1:
+        return if_black
+    if black == 0:
+        if white == 1:
+            return if_white
+        if white == 0 or if_white == SIDE_NONE:
+            return SIDE_NONE
+    elif if_black == SIDE_NONE and (white == 0 or if_white == SIDE_NONE):
+        return SIDE_NONE  # (p > p_c unknown, but both of its answers are "none")
+    return _exact_change(a, b, theta, p_c, if_black, if_white)
+
+
+BE_CONSTANT = 0.4748  # Berry-Esseen for i.i.d. summands (Shevtsova 2011)
+BE_MIN_N = 100.0  # below this the bracket is wider than it is worth (and the continued fraction short)
+BE_MARGIN = 1e-8  # beyond the bracket: the float error of erfc here and of `betainc` (1e-10 of scipy's)
+
+
+@njit(cache=True)
+def berry_esseen_sides(a, b, theta, p_c):
+    """What a Berry-Esseen bracket of p = I_theta(a, b) says of the two tests of a PULL: (black, white) with
+    black = 1 if p > p_c for certain, 0 if p < p_c for certain, -1 if the bracket holds p_c; white the same for
+    1 - p > p_c. For whole a, b >= 1 (a + b - 1 >= BE_MIN_N, 0 < theta < 1), I_theta(a, b) = P(S >= a) with
+    S ~ Binomial(n = a + b - 1, theta), and |P(S <= a - 1) - Phi(z)| <= C rho / (sigma^3 sqrt(n)) with
+    z = (a - 1 - n theta) / (sigma sqrt(n)), sigma^2 = theta (1 - theta), rho = E|X - theta|^3 of one
+    Bernoulli(theta) draw; elsewhere (-1, -1)."""
+    if not (a >= 1.0 and b >= 1.0 and a == math.floor(a) and b == math.floor(b) and 0.0 < theta < 1.0):
+        return -1, -1
+    n = a + b - 1.0
+    if n < BE_MIN_N:
+        return -1, -1
+    v = theta * (1.0 - theta)
+    z = (a - 1.0 - n * theta) / math.sqrt(n * v)
+    q = 0.5 * math.erfc(z / math.sqrt(2.0))  # 1 - Phi(z): the normal approximation of P(S >= a) = p
+    err = BE_CONSTANT * (theta * theta + (1.0 - theta) * (1.0 - theta)) / math.sqrt(v) / math.sqrt(n) + BE_MARGIN
+    black = 1 if q - err > p_c else (0 if q + err < p_c else -1)
+    white = 1 if 1.0 - (q + err) > p_c else (0 if 1.0 - (q - err) < p_c else -1)
+    return black, white
+
+
+@njit(cache=True)
+def _exact_change(a, b, theta, p_c, if_black, if_white):
+    """The change rule on p from the continued fraction."""
     p = betainc(a, b, theta)
     if p > p_c:
-        return SIDE_BLACK if want_black else SIDE_NONE
+        return if_black
     if 1.0 - p > p_c:
-        return SIDE_WHITE if want_white else SIDE_NONE
+        return if_white
     return SIDE_NONE
 
 
