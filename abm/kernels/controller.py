@@ -65,7 +65,8 @@ def credible_change(a, b, theta, p_c, decision):
     SIDE_BLACK or SIDE_WHITE where that side is credible and a change, else SIDE_NONE. Equal to
     `credibility_side` filtered by the change rule of SPEC 4, but only the sides that would be a
     change are tested, so the sub-Gaussian bound settles most cases of a robot that has decided
-    (its one question: is the other side credible?) without the continued fraction."""
+    (its one question: is the other side credible?) without the continued fraction, and the Berry-Esseen
+    bracket most of the rest (`berry_esseen_sides`)."""
     want_black = decision != 0
     want_white = decision != 1
     if a == 0.0 and b == 0.0:
