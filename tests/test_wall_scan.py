@@ -1,17 +1,32 @@
 """The wall scan of a spin (issue 30): `skip._spin_margin_reads` casts each front ray once where the kernels cast
-it three times (`_front_wall_margin`, then `_front_in_band` and `_triggers` where the margin is negative); on
-random poses near and far from the walls, with and without noise, it gives the same margin and the same answer."""
+it three times (the margin pass `_front_wall_margin`, kept here as the reference, then `_front_in_band` and
+`_triggers` where the margin is negative); on random poses near and far from the walls, with and without noise, it
+gives the same margin and the same answer."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+from numba import njit
 
 from abm.config import RunConfig
 from abm.kernels import rng
-from abm.kernels.skip import _front_in_band, _front_wall_margin, _spin_margin_reads, _triggers
+from abm.kernels.sensing import sensor_ray
+from abm.kernels.skip import _front_in_band, _spin_margin_reads, _triggers
 from abm.world.scenario import Scenario
+
+
+@njit(_nrt=False)
+def _front_wall_margin(layout, x, y, c, s, size_m, thr_m):
+    """Smallest margin, over the four front sensors and the four walls, of (distance from the sensor's
+    origin to the wall) - thr_m * (the ray's component towards it): negative iff some front sensor's
+    wall distance along its ray is below thr_m (the `_front_in_band` test)."""
+    g = math.inf
+    for q in range(4):
+        ox, oy, ux, uy = sensor_ray(layout, q, x, y, c, s)
+        g = min(g, min(min((size_m - ox) - thr_m * ux, ox + thr_m * ux), min((size_m - oy) - thr_m * uy, oy + thr_m * uy)))
+    return g
 
 
 def _old(layout, x, y, c, s, size_m, thr_m, range_mm, noise_mm, key, t, d, band):

@@ -87,15 +87,24 @@ def ray_distance_m(ox, oy, ux, uy, size_m, xs, ys, n_bodies, self_index, radius_
     return t
 
 
+@njit(cache=True, inline="always")
+def sensor_ray(layout, k, x, y, c, s):
+    """Sensor k's ray in the arena of a robot at (x, y) heading (c, s) = (cos, sin): its origin (ox, oy) and unit
+    direction (ux, uy). The one place this arithmetic is written: every reading and every closed-form bound on one
+    uses these same values."""
+    px = layout[k, 0]
+    py = layout[k, 1]
+    ox = x + px * c - py * s
+    oy = y + px * s + py * c
+    ux = c * layout[k, 2] - s * layout[k, 3]
+    uy = s * layout[k, 2] + c * layout[k, 3]
+    return ox, oy, ux, uy
+
+
 @njit(cache=True, _nrt=False)
 def exact_reading_mm(layout, k, x, y, cos_th, sin_th, size_m, xs, ys, n_bodies, self_index, radius_m, range_mm):
     """Noise-free reading of sensor k of a robot at (x, y) with heading (cos_th, sin_th)."""
-    px = layout[k, 0]
-    py = layout[k, 1]
-    ox = x + px * cos_th - py * sin_th
-    oy = y + px * sin_th + py * cos_th
-    ux = cos_th * layout[k, 2] - sin_th * layout[k, 3]
-    uy = sin_th * layout[k, 2] + cos_th * layout[k, 3]
+    ox, oy, ux, uy = sensor_ray(layout, k, x, y, cos_th, sin_th)
     t = ray_distance_m(ox, oy, ux, uy, size_m, xs, ys, n_bodies, self_index, radius_m)
     return min(t * 1000.0, range_mm)
 

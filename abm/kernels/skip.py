@@ -14,19 +14,14 @@ from abm.kernels import rng
 from abm.kernels.controller import FORWARD, LEFT, STOP
 from abm.kernels.layout import PAUSE, RW
 from abm.kernels.motion import _centre_limit, spin_cos_sin, whole_steps
-from abm.kernels.sensing import noisy_reading_mm, wall_distance_m
+from abm.kernels.sensing import noisy_reading_mm, sensor_ray, wall_distance_m
 
 
 @njit(cache=True, _nrt=False)
 def wall_reading_mm(layout, q, x, y, c, s, size_m, range_mm):
     """Sensor q's noise-free reading counting walls only: the same arithmetic as `exact_reading_mm`
     (equal to it whenever every other body is farther than this reading)."""
-    px = layout[q, 0]
-    py = layout[q, 1]
-    ox = x + px * c - py * s
-    oy = y + px * s + py * c
-    ux = c * layout[q, 2] - s * layout[q, 3]
-    uy = s * layout[q, 2] + c * layout[q, 3]
+    ox, oy, ux, uy = sensor_ray(layout, q, x, y, c, s)
     return min(wall_distance_m(ox, oy, ux, uy, size_m) * 1000.0, range_mm)
 
 
@@ -49,12 +44,7 @@ def _front_in_band(layout, x, y, c, s, size_m, thr_m):
     """Bit mask of the front sensors whose wall distance along the ray is below thr_m at pose (x, y, c, s)."""
     need = 0
     for q in range(4):
-        px = layout[q, 0]
-        py = layout[q, 1]
-        ox = x + px * c - py * s
-        oy = y + px * s + py * c
-        ux = c * layout[q, 2] - s * layout[q, 3]
-        uy = s * layout[q, 2] + c * layout[q, 3]
+        ox, oy, ux, uy = sensor_ray(layout, q, x, y, c, s)
         if (ux > 0.0 and (size_m - ox) < thr_m * ux) or (ux < 0.0 and ox < -thr_m * ux) or (
                 uy > 0.0 and (size_m - oy) < thr_m * uy) or (uy < 0.0 and oy < -thr_m * uy):
             need |= 1 << q
@@ -62,25 +52,9 @@ def _front_in_band(layout, x, y, c, s, size_m, thr_m):
 
 
 @njit(cache=True, _nrt=False)
-def _front_wall_margin(layout, x, y, c, s, size_m, thr_m):
-    """Smallest margin, over the four front sensors and the four walls, of (distance from the sensor's
-    origin to the wall) - thr_m * (the ray's component towards it): negative iff some front sensor's
-    wall distance along its ray is below thr_m (the `_front_in_band` test)."""
-    g = math.inf
-    for q in range(4):
-        px = layout[q, 0]
-        py = layout[q, 1]
-        ox = x + px * c - py * s
-        oy = y + px * s + py * c
-        ux = c * layout[q, 2] - s * layout[q, 3]
-        uy = s * layout[q, 2] + c * layout[q, 3]
-        g = min(g, min(min((size_m - ox) - thr_m * ux, ox + thr_m * ux), min((size_m - oy) - thr_m * uy, oy + thr_m * uy)))
-    return g
-
-
-@njit(cache=True, _nrt=False)
 def _spin_margin_reads(layout, x, y, c, s, size_m, thr_m, range_mm, noise_mm, noise_key_i, t, d, band):
-    """A spin step at pose (x, y, c, s) in one pass over the front sensors: `_front_wall_margin` (>= 0: no
+    """A spin step at pose (x, y, c, s) in one pass over the front sensors: the smallest margin, over the four front sensors and the four
+    walls, of (distance from the sensor's origin to the wall) - thr_m * (the ray's component towards it) (>= 0: no
     sensor in the band), and where it is negative the `_triggers` of the sensors `_front_in_band` selects, in
     their order, each read as soon as its ray is known (the same arithmetic as those three: one ray a sensor
     instead of three). Returns (margin, whether a sensor reads < d at step t)."""
@@ -88,12 +62,7 @@ def _spin_margin_reads(layout, x, y, c, s, size_m, thr_m, range_mm, noise_mm, no
     step_k = uint64(0)
     keyed = False
     for q in range(4):
-        px = layout[q, 0]
-        py = layout[q, 1]
-        ox = x + px * c - py * s
-        oy = y + px * s + py * c
-        ux = c * layout[q, 2] - s * layout[q, 3]
-        uy = s * layout[q, 2] + c * layout[q, 3]
+        ox, oy, ux, uy = sensor_ray(layout, q, x, y, c, s)
         g = min(g, min(min((size_m - ox) - thr_m * ux, ox + thr_m * ux), min((size_m - oy) - thr_m * uy, oy + thr_m * uy)))
         if (ux > 0.0 and (size_m - ox) < thr_m * ux) or (ux < 0.0 and ox < -thr_m * ux) or (
                 uy > 0.0 and (size_m - oy) < thr_m * uy) or (uy < 0.0 and oy < -thr_m * uy):
@@ -246,12 +215,7 @@ def wall_trivial_steps(k, moving, blocked, x, y, c, s, vx, vy, cmd_i, layout, si
         d00 = d01 = d10 = d11 = d20 = d21 = d30 = d31 = math.inf
         r00 = r01 = r10 = r11 = r20 = r21 = r30 = r31 = 0.0
         for q in range(4):
-            px = layout[q, 0]
-            py = layout[q, 1]
-            ox = x + px * c - py * s
-            oy = y + px * s + py * c
-            ux = c * layout[q, 2] - s * layout[q, 3]
-            uy = s * layout[q, 2] + c * layout[q, 3]
+            ox, oy, ux, uy = sensor_ray(layout, q, x, y, c, s)
             dx_ = math.inf
             rx_ = 0.0
             dy_ = math.inf

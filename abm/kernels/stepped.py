@@ -58,7 +58,7 @@ from abm.kernels.fsm import check, fault_roles, observe, write_outputs  # noqa: 
 from abm.kernels.motion import (SPIN_TABLE_STEPS, _centre_limit, spin_cos_sin, spin_table, walk_redraw,  # noqa: F401
                         whole_steps)
 from abm.kernels.radio import broadcast, enqueue_broadcast, grown_queue  # noqa: F401
-from abm.kernels.skip import (_band_at, _band_reads_below, _band_steps, _front_in_band, _front_wall_margin,  # noqa: F401
+from abm.kernels.skip import (_band_at, _band_reads_below, _band_steps, _front_in_band,  # noqa: F401
                       _triggers, front_body_gap_m, rw_window, trivial_steps, wall_reading_mm, wall_trivial_steps)
 
 from abm.kernels.layout import *  # noqa: E402,F401,F403 - the layout constants, re-exported as kernel.<NAME>
