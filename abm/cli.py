@@ -204,6 +204,19 @@ def main(argv: list[str] | None = None, freeze_gc: bool = False) -> None:
     module.main()
 
 
+# OpenBLAS, which numpy and scipy each load a copy of, starts a thread per further core when it loads, and those
+# threads poll for work before they sleep: 0.2 s of CPU in every process that imports scipy.linalg on the 2-core
+# test machine (numba imports it to check for BLAS), taken from whatever else runs, Dask workers and test
+# processes beside it. abm calls no BLAS routine (its arrays are elementwise and its kernels numba's own).
+BLAS_THREADS = "OPENBLAS_NUM_THREADS"
+
+
+def single_threaded_blas() -> None:
+    """OpenBLAS without its thread pool in this process and the processes it starts, unless the user set
+    OPENBLAS_NUM_THREADS. Effective only before numpy is first imported (the console script's first step)."""
+    os.environ.setdefault(BLAS_THREADS, "1")
+
+
 def console() -> None:
     """The `abm` console script: `main()`, then the process ends without tearing the interpreter down.
 
@@ -215,6 +228,7 @@ def console() -> None:
     An error still leaves through the normal path (its exit status and traceback unchanged), except a
     reader of stdout that went away (`abm run ... | head -1`): one line on stderr and exit status 141, as a
     SIGPIPE would give, instead of a traceback (what was handed to the store's writer is written whole)."""
+    single_threaded_blas()
     try:
         main(freeze_gc=True)
         sys.stdout.flush()

@@ -242,7 +242,8 @@ class DaskExecutor(Executor):
             self.cluster = LocalCluster(
                 n_workers=n_workers(cfg), threads_per_worker=1, processes=True, host="127.0.0.1",
                 dashboard_address=None, scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
-                silence_logs=logging.ERROR, env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"})
+                silence_logs=logging.ERROR,
+                env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"})
             self.client = Client(self.cluster, timeout=timeout)
             where = "LocalCluster"
         else:

@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 from pathlib import Path
 
-import pytest
+# as the console script has it (abm.cli.single_threaded_blas), for the test processes and every process they
+# start: no OpenBLAS thread pool polling beside the tests (numpy is not imported yet here)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import pytest  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 

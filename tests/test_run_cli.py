@@ -116,6 +116,36 @@ def test_console_freezes_the_import_time_objects_before_the_verb(tmp_path):
     assert frozen[1] == 0
 
 
+def _blas_after_console(env_value):
+    """(OPENBLAS_NUM_THREADS, the process's unnamed threads: the main one and OpenBLAS's) once the console script has imported numpy and
+    scipy.linalg (`abm store info` of an empty store), with OPENBLAS_NUM_THREADS unset or set to env_value."""
+    code = ("import os, sys\n"
+            "from abm import cli\n"
+            "def probe(module, cfg):\n"
+            "    import numpy, scipy.linalg  # (each loads its OpenBLAS)\n"
+            "    comm = lambda task: open(f'/proc/self/task/{task}/comm').read()  # (polars' threads have names)\n"
+            "    threads = sum(comm(task) == comm(os.getpid()) for task in os.listdir('/proc/self/task'))\n"
+            "    print(os.environ.get('OPENBLAS_NUM_THREADS'), threads, flush=True)\n"
+            "cli.run_direct = probe\n"
+            "sys.argv = ['abm', 'store', 'info', 'store.root=' + sys.argv[1]]\n"
+            "cli.console()\n")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    if env_value is not None:
+        env["OPENBLAS_NUM_THREADS"] = env_value
+    out = subprocess.run([sys.executable, "-c", code, "missing-store"], capture_output=True, text=True, check=True,
+                         timeout=300, env=env).stdout.split()
+    return out[0], int(out[1])
+
+
+def test_console_loads_blas_without_its_thread_pool_unless_the_user_asks():
+    """OpenBLAS's idle threads poll for work (0.2 CPU-s a process on 2 cores) and abm calls no BLAS: the console
+    script starts numpy with one BLAS thread; a user's own OPENBLAS_NUM_THREADS is kept."""
+    value, threads = _blas_after_console(None)
+    assert value == "1" and threads == 1  # the main thread alone
+    value, threads = _blas_after_console("2")
+    assert value == "2" and threads >= 2  # (numpy's and scipy's OpenBLAS: one more thread each)
+
+
 def test_run_gathers_batches_into_fewer_larger_stored_batches(tmp_path, capsys, monkeypatch):
     """store.write_runs: kernel batches of 2 runs gathered into stored batches of 4 (the last holds the rest);
     every run stored once, each stored batch whole in every table; a bad value is one line, nothing written."""
