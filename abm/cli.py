@@ -156,7 +156,10 @@ def main(argv: list[str] | None = None, freeze_gc: bool = False) -> None:
     """The `abm` command line. freeze_gc (the console script): once the verb's modules are imported and its
     config composed, every object so far leaves the garbage collector's view (gc.freeze): numba's, scipy's
     and matplotlib's modules are hundreds of thousands of objects that each full collection would walk
-    again (`abm evaluate` of the paper grid: five full collections, 0.27-0.30 s of CPU, 0.14-0.17 s frozen)."""
+    again (`abm evaluate` of the paper grid: five full collections, 0.27-0.30 s of CPU, 0.14-0.17 s frozen);
+    then the collector, which the console script turns off before the imports, is on again. (Its collections
+    during the imports and the compose took 0.09 s of a 1.5 s `abm run`, 2026-12-24; the ~12,000 objects of
+    cyclic garbage they leave, about 1.5 MiB, stay frozen with the rest.)"""
     argv = list(sys.argv if argv is None else argv)
     if len(argv) >= 2 and argv[1] == "strategies":
         from abm.commands import strategies as strategies_verb
@@ -197,6 +200,7 @@ def main(argv: list[str] | None = None, freeze_gc: bool = False) -> None:
         sys.exit(2)
     if freeze_gc:
         gc.freeze()
+        gc.enable()  # (the console script starts with the collector off)
     if direct and cfg is not None:
         run_direct(module, cfg)
         return
@@ -229,6 +233,7 @@ def console() -> None:
     reader of stdout that went away (`abm run ... | head -1`): one line on stderr and exit status 141, as a
     SIGPIPE would give, instead of a traceback (what was handed to the store's writer is written whole)."""
     single_threaded_blas()
+    gc.disable()  # until main() freezes the objects of the imports (freeze_gc)
     try:
         main(freeze_gc=True)
         sys.stdout.flush()

@@ -116,6 +116,26 @@ def test_console_freezes_the_import_time_objects_before_the_verb(tmp_path):
     assert frozen[1] == 0
 
 
+def test_console_collects_no_garbage_before_the_verb_and_turns_the_collector_on_for_it(tmp_path):
+    """The console script imports and composes with the collector off (no collection walks the import-time objects),
+    then freezes them and runs the verb with the collector on."""
+    code = ("import gc, sys\n"
+            "from abm import cli\n"
+            "def collections():\n"
+            "    return sum(g['collections'] for g in gc.get_stats())\n"
+            "before = collections()  # (Python's own start-up runs some)\n"
+            "def probe(module, cfg):\n"
+            "    print(gc.isenabled(), collections() - before, gc.get_freeze_count(), flush=True)\n"
+            "cli.run_direct = probe\n"
+            "sys.argv = ['abm', 'store', 'info', 'store.root=' + sys.argv[1]]\n"
+            "cli.console()\n")
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "store")], capture_output=True, text=True,
+                         check=True, timeout=300).stdout.split()
+    assert out[0] == "True"  # on for the verb
+    assert int(out[1]) == 0  # (with it on, the imports alone run collections of every generation)
+    assert int(out[2]) > 10_000
+
+
 def _blas_after_console(env_value):
     """(OPENBLAS_NUM_THREADS, the process's unnamed threads: the main one and OpenBLAS's) once the console script has imported numpy and
     scipy.linalg (`abm store info` of an empty store), with OPENBLAS_NUM_THREADS unset or set to env_value."""
