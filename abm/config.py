@@ -178,7 +178,7 @@ class BenchConfig:
     # canonical runs (duration_s each) as a subprocess vs the kernel calls of the same batches in-process
     command_overhead: bool = True
     command_overhead_runs: int = 1024
-    command_overhead_repeat: int = 1  # best of this many timings of each
+    command_overhead_repeat: int = 3  # pairs (command, kernel calls) in turns: the median of their ratios
     # event-kernel thread scaling (abm.bench.bench_thread_scaling): one batch of thread_scaling_runs
     # canonical runs on 1 thread and on thread_scaling_threads (null: every core)
     thread_scaling: bool = True

@@ -14,7 +14,7 @@ defaults:
 # subprocess, vs its kernel calls in-process (target <= 1.05x, issue 30); quick: command_overhead_runs=128
 command_overhead: true
 command_overhead_runs: 1024
-command_overhead_repeat: 1
+command_overhead_repeat: 3
 # event-kernel thread scaling: one batch of thread_scaling_runs runs on 1 thread vs thread_scaling_threads
 # (null: every core; target >= 1.85x on 2 cores)
 thread_scaling: true

@@ -40,9 +40,12 @@ def test_bench_throughput_sections():
     threads = bench.bench_thread_scaling(make_cfg(duration_s=10.0), n_runs=4, threads=2, repeat=1)
     assert threads["runs"] == 4 and threads["threads"] >= 1
     assert threads["scaling"] == pytest.approx(threads["s_1thread"] / threads["s_threads"])
-    overhead = bench.bench_command_overhead(5.0, n_runs=4)
+    overhead = bench.bench_command_overhead(5.0, n_runs=4, repeat=2)
     assert overhead["command_s"] > overhead["kernel_s"] > 0
-    assert overhead["ratio"] == pytest.approx(overhead["command_s"] / overhead["kernel_s"])
+    assert len(overhead["pairs"]) == 2
+    ratios = sorted(c / k for c, k in overhead["pairs"])
+    assert overhead["ratio"] == pytest.approx(sum(ratios) / 2)  # the median of two
+    assert (overhead["ratio_min"], overhead["ratio_max"]) == pytest.approx(tuple(ratios))
     table = bench.format_throughput(overhead, threads)
     assert "abm run n_seeds=4" in table and "event kernel threads" in table
     for key, value in [("command_overhead_runs", 0), ("thread_scaling_threads", 0), ("thread_scaling", 2)]:

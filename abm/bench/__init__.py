@@ -12,6 +12,7 @@ import dataclasses
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import time
@@ -110,12 +111,14 @@ def bench_startup(repeat: int = 3) -> float:
 _ABM = "import sys; from abm.cli import console; sys.argv[0] = 'abm'; console()"  # the console script
 
 
-def bench_command_overhead(duration_s: float, n_runs: int, repeat: int = 1) -> dict:
+def bench_command_overhead(duration_s: float, n_runs: int, repeat: int = 3) -> dict:
     """`abm run n_seeds=<n_runs>` of canonical runs (the default `abm run` config, `duration_s` each) as
     a user runs it, a fresh process timed from outside (start-up, config, checks, kernel, tables, store
     writes, summary), against the kernel calls of the same batches (abm.engine.simulate, sim.batch_size
     runs each, all threads, their inputs made beforehand as abm run makes them: abm.engine.batch_inputs) in this
-    process with the numba cache loaded; best of `repeat` each, in turns."""
+    process with the numba cache loaded. `repeat` pairs, the two in turns: the ratio is the median of the pairs'
+    ratios (a shared machine's speed drifts by more than the overhead within minutes; a pair sees one speed),
+    with their range; command_s and kernel_s are the pairs' medians."""
     import tempfile
 
     cfg = RunConfig(progress=False)
@@ -134,17 +137,22 @@ def bench_command_overhead(duration_s: float, n_runs: int, repeat: int = 1) -> d
             total += time.perf_counter() - t0
         return total
 
-    kernel = command = float("inf")
+    pairs = []  # (command seconds, kernel seconds)
     with tempfile.TemporaryDirectory(prefix="abm-bench-run-") as tmp:
-        for r in range(repeat):
-            kernel = min(kernel, kernel_calls())
+        for r in range(max(1, int(repeat))):
+            kernel = kernel_calls()
             args = ["run", f"n_seeds={n_runs}", f"sim.duration_s={duration_s:g}", f"store.root={Path(tmp) / str(r)}",
                     "progress=false"]
             t0 = time.perf_counter()
             subprocess.run([sys.executable, "-c", _ABM, *args], check=True, capture_output=True, cwd=tmp)
-            command = min(command, time.perf_counter() - t0)
+            pairs.append((time.perf_counter() - t0, kernel))
+    ratios = sorted(c / k for c, k in pairs)
+    command = statistics.median(c for c, _ in pairs)
+    kernel = statistics.median(k for _, k in pairs)
     return {"runs": n_runs, "duration_s": float(duration_s), "batch_size": bs, "threads": numba.config.NUMBA_NUM_THREADS,
-            "command_s": command, "kernel_s": kernel, "overhead_s": command - kernel, "ratio": command / kernel}
+            "command_s": command, "kernel_s": kernel, "overhead_s": command - kernel,
+            "ratio": statistics.median(ratios), "ratio_min": ratios[0], "ratio_max": ratios[-1],
+            "pairs": [list(p) for p in pairs]}
 
 
 def bench_thread_scaling(cfg: RunConfig, n_runs: int, threads: int | None = None, repeat: int = 2) -> dict:
@@ -169,7 +177,8 @@ def format_throughput(overhead: dict | None, threads: dict | None) -> str:
         o = overhead
         lines.append(f"whole command: `abm run n_seeds={o['runs']}` ({o['duration_s']:g} s runs) {o['command_s']:.2f} s, "
                      f"its kernel calls in this process {o['kernel_s']:.2f} s ({o['runs']} runs in batches of "
-                     f"{o['batch_size']}, {o['threads']} threads): {o['ratio']:.2f}x, overhead {o['overhead_s']:.2f} s")
+                     f"{o['batch_size']}, {o['threads']} threads; medians of {len(o['pairs'])} pairs in turns): "
+                     f"{o['ratio']:.3f}x (pairs {o['ratio_min']:.3f}-{o['ratio_max']:.3f}), overhead {o['overhead_s']:.2f} s")
     if threads:
         t = threads
         lines.append(f"event kernel threads: one batch of {t['runs']} runs, 1 thread {t['s_1thread']:.2f} s, "
