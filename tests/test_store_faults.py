@@ -131,6 +131,24 @@ def test_repair_repairs_every_kind_of_bad_runs_part(clean, tmp_path):
     _assert_whole_after_repair_and_resume(clean, root, kinds)
 
 
+def test_info_counts_a_part_that_makes_polars_panic_as_ignored(clean, tmp_path, monkeypatch):
+    """A page that does not decode makes polars raise an error or (polars 2.2, at random) panic, a BaseException:
+    either way `info` reads the parts one by one and counts that one as ignored."""
+    root = tmp_path / "store"
+    _clone(clean, root, [])
+    bad = _parts(root, "runs", "a")[1]
+    real = store_admin._run_figures
+
+    def figures(parts, table):
+        if any(p.path == bad for p in parts):
+            raise pl.exceptions.PanicException("assertion `left == right` failed")
+        return real(parts, table)
+
+    monkeypatch.setattr(store_admin, "_run_figures", figures)
+    runs = store_admin.info(root).filter(pl.col("table") == "runs").row(0, named=True)
+    assert (runs["parts"], runs["ignored_parts"], runs["runs"]) == (2, 1, 4)  # 3 parts of 2 runs each
+
+
 def test_a_newer_runs_part_is_left_and_reported_not_a_refusal(clean, tmp_path):
     root = tmp_path / "store"
     _clone(clean, root, [])

@@ -306,6 +306,11 @@ def _duplicates(root: Path, visible: list[store.Part]) -> list[Problem]:
 
 
 # ------------------------------------------------------------------ info
+# what polars raises on a part whose pages do not decode: an error, or (polars 2.2, a flipped byte in a page, at
+# random as its decoding tasks interleave) a panic of its engine, which Python sees as a BaseException
+UNDECODABLE = (pl.exceptions.PolarsError, pl.exceptions.PanicException, OSError)
+
+
 def _run_figures(parts: list[store.Part], table: str) -> tuple[int, str]:
     """The distinct runs of `parts` and (table runs) their model versions, as `info` lists them."""
     lf = store.frame_of(parts, table)
@@ -319,7 +324,7 @@ def _run_figures(parts: list[store.Part], table: str) -> tuple[int, str]:
 def _decodes(part: store.Part, table: str) -> bool:
     try:
         _run_figures([part], table)
-    except (pl.exceptions.PolarsError, OSError):
+    except UNDECODABLE:
         return False
     return True
 
@@ -345,7 +350,7 @@ def info(root: str | os.PathLike) -> pl.DataFrame:
             if table in RUN_TABLES and visible:
                 try:
                     runs, models = _run_figures(visible, table)
-                except (pl.exceptions.PolarsError, OSError):  # a page that does not decode (info reads no checksum):
+                except UNDECODABLE:  # a page that does not decode (info reads no checksum):
                     visible = [p for p in visible if _decodes(p, table)]  # that part counts as ignored
                     runs, models = _run_figures(visible, table)
             rows.append(dict(table=table, campaign=camp, rows=sum(p.rows for p in visible), runs=runs,
