@@ -194,13 +194,13 @@ def main(argv: list[str] | None = None, freeze_gc: bool = False) -> None:
     if err:
         print(f"abm {verb}: error: {err}", file=sys.stderr)
         sys.exit(2)
+    if freeze_gc:
+        gc.freeze()
+        gc.enable()  # (the console script starts with the collector off; a sweep's checks compose every job)
     err = None if cfg is not None else check_sweep(verb, module, args)
     if err:
         print(f"abm {verb}: error: {err}", file=sys.stderr)
         sys.exit(2)
-    if freeze_gc:
-        gc.freeze()
-        gc.enable()  # (the console script starts with the collector off)
     if direct and cfg is not None:
         run_direct(module, cfg)
         return

@@ -136,6 +136,23 @@ def test_console_collects_no_garbage_before_the_verb_and_turns_the_collector_on_
     assert int(out[2]) > 10_000
 
 
+def test_console_checks_a_sweeps_jobs_with_the_collector_on(tmp_path):
+    """A sweep's jobs are each composed and checked before the first runs (cli.check_sweep): their garbage is
+    collected as it comes, not held until the verb."""
+    code = ("import gc, sys\n"
+            "from abm import cli\n"
+            "def check(verb, module, args):\n"
+            "    print(gc.isenabled(), flush=True)\n"
+            "    return 'stop here'\n"
+            "cli.check_sweep = check\n"
+            "sys.argv = ['abm', 'run', '-m', 'n_seeds=1,2', 'store.root=' + sys.argv[1]]\n"
+            "cli.console()\n")
+    p = subprocess.run([sys.executable, "-c", code, str(tmp_path / "store")], capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 2 and "stop here" in p.stderr
+    assert p.stdout.split() == ["True"]
+
+
 def _blas_after_console(env_value):
     """(OPENBLAS_NUM_THREADS, the process's unnamed threads: the main one and OpenBLAS's) once the console script has imported numpy and
     scipy.linalg (`abm store info` of an empty store), with OPENBLAS_NUM_THREADS unset or set to env_value."""
