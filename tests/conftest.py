@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
-import os
 import sys
 from pathlib import Path
 
-# as the console script has it (abm.cli.single_threaded_blas), for the test processes and every process they
-# start: no OpenBLAS thread pool polling beside the tests (numpy is not imported yet here)
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+import pytest
 
-import pytest  # noqa: E402
+from abm.cli import single_threaded_blas
+
+# as the console script has it, for the test processes and every process they start: no OpenBLAS thread pool
+# polling beside the tests (abm.cli imports no numpy: it is not loaded yet here)
+single_threaded_blas()
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 

@@ -154,8 +154,9 @@ def test_console_checks_a_sweeps_jobs_with_the_collector_on(tmp_path):
 
 
 def _blas_after_console(env_value):
-    """(OPENBLAS_NUM_THREADS, the process's unnamed threads: the main one and OpenBLAS's) once the console script has imported numpy and
-    scipy.linalg (`abm store info` of an empty store), with OPENBLAS_NUM_THREADS unset or set to env_value."""
+    """(OPENBLAS_NUM_THREADS, the process's unnamed threads: the main one and OpenBLAS's) once the console script
+    has imported numpy and scipy.linalg (`abm store info` of an empty store), with OPENBLAS_NUM_THREADS unset or
+    set to env_value."""
     code = ("import os, sys\n"
             "from abm import cli\n"
             "def probe(module, cfg):\n"
