@@ -1239,7 +1239,7 @@ def simulate_batch(white, x0, y0, th0, run_keys, ci, cf, phys, dims, layout, cor
                    out_ri, out_rf, dec_step, dec_val, ser_pose, ser_belief, ser_state, ser_dec,
                    ser_cov, ser_read, msg_log, msg_count, out_covered, rule, pi, pf, faults, lie, white_new, correct_new):
     """`simulate_run_async` for each run (batches for which `runs_here` holds), dealt to dims[D_CHUNKS] threads
-    (run b to chunk b % chunks; abm.kernels.threads), each chunk with its own `workspace`. One strategy (`rule`)
+    (each takes the next run not yet taken; abm.kernels.threads), each chunk with its own `workspace`. One strategy (`rule`)
     per batch, its parameters pi[b], pf[b] per run; every run's result depends on its inputs only."""
     n = int(dims[D_N])
     n_runs = white.shape[0]
