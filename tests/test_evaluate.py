@@ -79,6 +79,19 @@ def test_chunks_split_each_fill_ratio_evenly(tmp_path):
     assert sum(map(len, ev.chunks(ev.plan(cfg), 7))) == 200
 
 
+def test_split_tail_shrinks_the_last_chunks_and_keeps_every_job_in_order(tmp_path):
+    cfg = tiny(tmp_path, n_seeds=25)
+    cfg.grid.fill_ratios = [0.40, 0.60]
+    whole = ev.chunks(ev.plan(cfg), 64)  # 4 chunks of 50: a fill ratio's 100 runs (4 groups x 25 seeds) in two
+    got = ev.split_tail(whole, 2)
+    assert [j.run_id for c in got for j in c] == [j.run_id for c in whole for j in c]
+    assert [len(c) for c in got] == [25, 25, 25, 25, 25, 25, 13, 12, 13, 12]  # halves, then the last two halved
+    assert all(len({j.fill_ratio for j in c}) == 1 for c in got)  # each still one engine call's scenario
+    assert ev.split_tail(whole, 1) == whole  # one slot: nothing to balance
+    small = ev.split_tail(ev.chunks(ev.plan(cfg), 20), 2, min_runs=10)
+    assert min(map(len, small)) >= 10 and len(small) > len(ev.chunks(ev.plan(cfg), 20))
+
+
 @pytest.mark.parametrize("groups, fill_ratios, match", [
     (["u-/empirical", "u*/empirical"], [0.52], r"grid.groups='u\*/empirical' is invalid"),
     (["u-/no_such_preset"], [0.52], "grid.groups='u-/no_such_preset'"),

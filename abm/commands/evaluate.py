@@ -408,6 +408,31 @@ def chunks(todo: list[Job], batch_size: int) -> list[list[Job]]:
     return out
 
 
+TAIL_MIN_RUNS = 8  # `split_tail` leaves chunks this small whole (an engine call costs milliseconds)
+
+
+def split_tail(chunks: list[list[Job]], slots: int, min_runs: int = TAIL_MIN_RUNS) -> list[list[Job]]:
+    """The chunks in the same order, the last 2 * slots of them split in halves and the last `slots` of those
+    halves split again (none below min_runs): the work still to be handed out shrinks toward the end, so the task
+    slots finish within about a quarter chunk of each other instead of a whole one (the paper grid on 2 threads:
+    one thread idled the last 2.7 s of 47). One slot has no tail to balance."""
+    if slots <= 1:
+        return chunks
+
+    def halve(cs: list[list[Job]], k: int) -> list[list[Job]]:
+        cut = max(0, len(cs) - k)
+        out = cs[:cut]
+        for c in cs[cut:]:
+            if len(c) >= 2 * min_runs:
+                m = (len(c) + 1) // 2
+                out += [c[:m], c[m:]]
+            else:
+                out.append(c)
+        return out
+
+    return halve(halve(chunks, 2 * slots), slots)
+
+
 def _progress_bar(total: int, cfg: EvaluateConfig, skipped: int):
     from tqdm import tqdm
 
@@ -443,7 +468,7 @@ def simulate(cfg: EvaluateConfig, jobs: list[Job], executor: Executor | None = N
     # coarse chunks, but at least one per task slot so every worker has work
     size = max(1, min(int(cfg.sim.batch_size), math.ceil(len(todo) / executors.slots(executor))))
     threads = executors.task_threads(cfg.executor, cfg.sim.threads)
-    queue = iter(chunks(todo, size))
+    queue = iter(split_tail(chunks(todo, size), executors.slots(executor)))
     inflight: dict = {}
 
     def top_up() -> None:  # keep every slot busy with one chunk queued behind it, never more in memory
