@@ -414,8 +414,9 @@ TAIL_MIN_RUNS = 8  # `split_tail` leaves chunks this small whole (an engine call
 def split_tail(chunks: list[list[Job]], slots: int, min_runs: int = TAIL_MIN_RUNS) -> list[list[Job]]:
     """The chunks in the same order, the last 2 * slots of them split in halves and the last `slots` of those
     halves split again (none below min_runs): the work still to be handed out shrinks toward the end, so the task
-    slots finish within about a quarter chunk of each other instead of a whole one (the paper grid on 2 threads:
-    one thread idled the last 2.7 s of 47). One slot has no tail to balance."""
+    slots finish within about a quarter chunk of each other instead of a whole one (the paper grid on 2 threads: one
+    thread idled 0.85 s at the end on average, up to 2.7 s of a 47 s grid; now 0.16 s). One slot has no tail to
+    balance."""
     if slots <= 1:
         return chunks
 

@@ -6,8 +6,9 @@ the batch function and optimise it a second time: 21 of the event kernel's 74 s 
 microseconds against the milliseconds of a run) and compiles the run loop once. The chunks run on their own
 threads and take the batch's runs one at a time, in order, each the next one not yet taken: a thread that
 finishes a short run takes the next, so the threads end within about one run of each other. (Until issue 30's
-last pass run b went to chunk b % n_chunks: a 64-run batch of the default `abm run`, whose run times vary by
-40 %, lost about 2 % of its wall time waiting for the slower chunk.) Each run's result depends on its inputs
+last pass run b went to chunk b % n_chunks: a thread of a 64-run batch of the default `abm run`, whose run times
+vary by 40 %, waited for the other about 2 % of the time on a quiet machine and 9 % where another process took a
+core for a while; now under 1 %: docs/benchmarks.md.) Each run's result depends on its inputs
 only, never on which chunk or thread ran it (tests/test_kernels.py): a chunk's scratch arrays are overwritten
 before they are read.
 """
