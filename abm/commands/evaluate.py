@@ -467,9 +467,10 @@ def simulate(cfg: EvaluateConfig, jobs: list[Job], executor: Executor | None = N
         with executors.make_executor(cfg.executor, threads=cfg.sim.threads) as ex:
             return simulate(cfg, jobs, ex, todo)
     # coarse chunks, but at least one per task slot so every worker has work
-    size = max(1, min(int(cfg.sim.batch_size), math.ceil(len(todo) / executors.slots(executor))))
+    slots = executors.slots(executor)  # (a Dask cluster's is a query to its scheduler: once for the plan)
+    size = max(1, min(int(cfg.sim.batch_size), math.ceil(len(todo) / slots)))
     threads = executors.task_threads(cfg.executor, cfg.sim.threads)
-    queue = iter(split_tail(chunks(todo, size), executors.slots(executor)))
+    queue = iter(split_tail(chunks(todo, size), slots))
     inflight: dict = {}
 
     def top_up() -> None:  # keep every slot busy with one chunk queued behind it, never more in memory
